@@ -1,0 +1,245 @@
+"""Frame export for ParaView: one ``.vtu`` per frame (meshio) plus a ``.pvd`` series index.
+
+Files a run writes into its directory ``outputs/<scene>/``::
+
+    <series>_00000.vtu ...   one frame each (fluid: a point cloud; solids: triangle surfaces)
+    <series>.pvd             ParaView collection: every frame written so far, with its time
+    manifest.json            resolved config, timings, what was skipped, package versions
+
+Every file is written atomically: to a hidden temp file in the same directory, then
+``os.replace`` (no fsync: this protects against a crashed or interrupted process, not a power
+cut).  A frame whose write fails leaves no file behind, and the ``.pvd`` keeps listing only
+the frames that exist, so ParaView can open the directory at any moment of a run.
+
+:class:`OutputDirectory` creates nothing until :meth:`OutputDirectory.start`, which the run
+calls once the config has validated and the solver is built.  ``start`` on a directory that
+holds a previous run's files removes exactly those files (see :data:`RUN_FILE_PATTERN`) and
+leaves anything else alone; with ``overwrite=False`` it refuses instead.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import re
+import tempfile
+from datetime import datetime, timezone
+from importlib import metadata
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import meshio
+import numpy as np
+
+MANIFEST_NAME = "manifest.json"
+FRAME_DIGITS = 5
+TEMP_SUFFIX = ".tmp"
+# files a run owns: frames, series indices, the manifest, and temp files left by a killed process
+RUN_FILE_PATTERN = re.compile(r"(.+_\d{%d}\.vtu|.+\.pvd|%s|\..+%s)" % (FRAME_DIGITS, re.escape(MANIFEST_NAME),
+                                                                       re.escape(TEMP_SUFFIX)))
+_SERIES_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_FILE_MODE = 0o666 & ~_umask()        # what open() would give; mkstemp's files are private (0600)
+
+
+def _atomic_write(path: Path, write) -> None:
+    """Call ``write(tmp_path)`` on a hidden temp file beside ``path``, then move it into place;
+    on any exception the temp file is removed and ``path`` is untouched."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TEMP_SUFFIX)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.chmod(tmp, _FILE_MODE)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    _atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+
+
+def _pvd_text(frames: list[tuple[float, str]]) -> str:
+    root = ET.Element("VTKFile", type="Collection", version="0.1", byte_order="LittleEndian")
+    coll = ET.SubElement(root, "Collection")
+    for time, name in frames:
+        ET.SubElement(coll, "DataSet", timestep=repr(float(time)), group="", part="0", file=name)
+    ET.indent(root)
+    return '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _point_data(point_data: dict | None, n: int) -> dict[str, np.ndarray]:
+    out = {}
+    for name, values in (point_data or {}).items():
+        arr = np.asarray(values)
+        if arr.shape not in ((n,), (n, 3)):
+            raise ValueError(f"point_data[{name!r}]: expected shape ({n},) or ({n}, 3) for {n} points, "
+                             f"got {arr.shape}")
+        out[name] = np.ascontiguousarray(arr)
+    return out
+
+
+class _Series:
+    """Frame numbering and the ``.pvd`` index shared by point-cloud and surface series."""
+
+    def __init__(self, directory, series_name: str):
+        if not _SERIES_NAME.fullmatch(series_name):
+            raise ValueError(f"series_name: {series_name!r} is not usable as a file name; use letters, digits, "
+                             f"'_', '-', '.'")
+        self.directory = Path(directory)
+        self.series_name = series_name
+        self.frames: list[tuple[float, str]] = []   # (time, file name) of every frame written
+
+    @property
+    def pvd_path(self) -> Path:
+        return self.directory / f"{self.series_name}.pvd"
+
+    def _write(self, time: float, mesh: meshio.Mesh) -> Path:
+        time = float(time)
+        if not np.isfinite(time) or (self.frames and time <= self.frames[-1][0]):
+            last = self.frames[-1][0] if self.frames else None
+            raise ValueError(f"time: frame times must be finite and increasing (got {time} after {last})")
+        if not self.directory.is_dir():
+            raise FileNotFoundError(f"{self.directory}: output directory does not exist; call "
+                                    f"OutputDirectory.start() before writing frames")
+        name = f"{self.series_name}_{len(self.frames):0{FRAME_DIGITS}d}.vtu"
+        path = self.directory / name
+        _atomic_write(path, lambda tmp: meshio.write(tmp, mesh, file_format="vtu"))
+        self.frames.append((time, name))
+        try:
+            _atomic_write_text(self.pvd_path, _pvd_text(self.frames))
+        except BaseException:
+            self.frames.pop()        # keep the index and the frame counter in step with the .pvd
+            path.unlink(missing_ok=True)
+            raise
+        return path
+
+
+class SeriesWriter(_Series):
+    """Point-cloud frames (one vertex cell per point), e.g. the fluid particles."""
+
+    def write_frame(self, time: float, points, point_data: dict | None = None) -> Path:
+        """Write frame ``<series>_<k>.vtu`` at ``time``; ``points`` (N, 3), ``point_data``
+        name -> (N,) or (N, 3).  Returns the frame's path."""
+        pts = np.asarray(points)
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise ValueError(f"points: expected shape (N, 3), got {pts.shape}")
+        cells = [("vertex", np.arange(len(pts), dtype=np.int64).reshape(-1, 1))]
+        return self._write(time, meshio.Mesh(pts, cells, point_data=_point_data(point_data, len(pts))))
+
+
+class MeshSeriesWriter(_Series):
+    """Triangle-surface frames, e.g. a solid's surface.  A solid that never moves needs one
+    frame only: ParaView shows a single-entry series at every time."""
+
+    def write_frame(self, time: float, vertices, faces, point_data: dict | None = None) -> Path:
+        verts, tris = np.asarray(vertices), np.asarray(faces)
+        if verts.ndim != 2 or verts.shape[1] != 3:
+            raise ValueError(f"vertices: expected shape (V, 3), got {verts.shape}")
+        if tris.ndim != 2 or tris.shape[1] != 3 or not np.issubdtype(tris.dtype, np.integer):
+            raise ValueError(f"faces: expected integer triangle indices of shape (F, 3), got {tris.shape} {tris.dtype}")
+        if tris.size and (tris.min() < 0 or tris.max() >= len(verts)):
+            raise ValueError(f"faces: indices must lie in [0, {len(verts)}) for {len(verts)} vertices")
+        mesh = meshio.Mesh(verts, [("triangle", tris.astype(np.int64))],
+                           point_data=_point_data(point_data, len(verts)))
+        return self._write(time, mesh)
+
+
+# ----------------------------------------------------------------------------- manifest
+
+def _json_default(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
+
+
+def package_versions() -> dict[str, str]:
+    """Versions that decide a run's numbers: python, taichi, numpy, meshio, taichi_tube."""
+    out = {"python": platform.python_version()}
+    for pkg in ("taichi", "numpy", "meshio", "taichi_tube"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+def write_manifest(directory, resolved_config: dict, timings: dict, skipped, versions: dict | None = None) -> Path:
+    """Write ``manifest.json`` (atomically): the resolved config, the phase timings, what the
+    run skipped and the package versions (default :func:`package_versions`).  NaN/inf in any
+    value is refused, since it is not JSON."""
+    path = Path(directory) / MANIFEST_NAME
+    doc = {"written_at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+           "config": resolved_config, "timings": timings, "skipped": skipped,
+           "versions": package_versions() if versions is None else versions}
+    _atomic_write_text(path, json.dumps(doc, indent=2, allow_nan=False, default=_json_default) + "\n")
+    return path
+
+
+# ----------------------------------------------------------------------------- directory
+
+class OutputDirectory:
+    """The run's output directory, created only by :meth:`start`.
+
+    ``start`` on an existing directory removes the files a previous run left (names matching
+    :data:`RUN_FILE_PATTERN`: ``*_00000.vtu`` frames, ``*.pvd``, ``manifest.json``, hidden
+    ``*.tmp`` files), so stale frames of a longer earlier run never mix with new ones; other
+    files and sub-directories are kept.  With ``overwrite=False`` it raises FileExistsError
+    instead of removing anything.
+    """
+
+    def __init__(self, path, overwrite: bool = True):
+        self.path = Path(path)
+        self.overwrite = overwrite
+        self.started = False
+        self._series: set[str] = set()
+
+    def stale_files(self) -> list[Path]:
+        if not self.path.is_dir():
+            return []
+        return sorted(p for p in self.path.iterdir() if p.is_file() and RUN_FILE_PATTERN.fullmatch(p.name))
+
+    def start(self) -> Path:
+        """Create the directory (and parents) and clear a previous run's files; idempotent."""
+        if self.started:
+            return self.path
+        if self.path.exists() and not self.path.is_dir():
+            raise FileExistsError(f"{self.path}: exists and is not a directory; remove it or set output.directory")
+        stale = self.stale_files()
+        if stale and not self.overwrite:
+            raise FileExistsError(f"{self.path}: holds {len(stale)} files of a previous run (e.g. {stale[0].name}); "
+                                  f"remove them, allow overwriting or set output.directory")
+        self.path.mkdir(parents=True, exist_ok=True)
+        for p in stale:
+            p.unlink(missing_ok=True)
+        self.started = True
+        return self.path
+
+    def _claim(self, writer: _Series) -> _Series:
+        if not self.started:
+            raise RuntimeError("OutputDirectory.start() must be called before writers are created")
+        if writer.series_name in self._series:
+            raise ValueError(f"series_name: {writer.series_name!r} is already used in {self.path}; "
+                             f"give each series its own name")
+        self._series.add(writer.series_name)
+        return writer
+
+    def series(self, name: str) -> SeriesWriter:
+        """A point-cloud series in this directory (each name once per run)."""
+        return self._claim(SeriesWriter(self.path, name))
+
+    def mesh_series(self, name: str) -> MeshSeriesWriter:
+        """A triangle-surface series in this directory (each name once per run)."""
+        return self._claim(MeshSeriesWriter(self.path, name))
