@@ -31,9 +31,13 @@ from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Fi
                       ValidationError, model_validator)
 from pydantic_core import PydanticCustomError
 
-# SPlisHSPlasH FluidModel::initMasses: V = 0.8 (2r)^3 in 3D, m = rho0 V.  The 0.8 makes a
-# particle slightly lighter than its lattice cell, "to prevent pressure at the beginning".
-PARTICLE_VOLUME_FACTOR = 0.8
+# Particle volume V = factor (2r)^3, m = rho0 V. SPlisHSPlasH (FluidModel::initMasses) uses 0.8,
+# "to prevent pressure at the beginning". We use 1.0: on the initial lattice (spacing 2r, h = 4r)
+# the cubic-spline sum is sum_j (2r)^3 W_ij = 0.999, so 1.0 starts the fluid at rest density,
+# consistent with the implicit boundary, whose rho_B counts the solid as fluid at rho0. With 0.8
+# the interior starts at 0.8 rho0 while particles at a wall see the full wall contribution:
+# 1.12 rho0 at a face, 1.8 rho0 in a corner (measured), and a hydrostatic column does not stay at rest.
+PARTICLE_VOLUME_FACTOR = 1.0
 SUPPORT_RADIUS_FACTOR = 4.0              # DESIGN.md: h = 4 r (cubic spline support radius)
 INSIDE_CHECK_SAMPLES = 5                 # lattice points per axis tested against a solid's SDF
 
@@ -141,7 +145,7 @@ class SolverConfig(_Model):
 
 
 class ViscosityConfig(_Model):
-    method: Literal["xsph", "standard", "none"] = "xsph"
+    method: Literal["xsph", "none"] = "xsph"
     coefficient: float = Field(0.01, ge=0)
 
 
@@ -393,7 +397,8 @@ class BoundaryConfig(_Model):
     order: Literal[0, 1, 2] = 2
     curvature_threshold: float = Field(1.0, gt=0)     # drop orders > 0 where |kappa|_max h exceeds it
     factor: float = Field(5.0, gt=0)                  # gamma(s) = 1 - factor s / h (DESIGN.md)
-    sharp_solids: Literal["planes", "density_map"] = "planes"
+    # Box containers become their six faces as planes (solids/solid_set.py: entries_of).
+    sharp_solids: Literal["planes"] = "planes"
 
 
 OutputField = Literal["velocity", "density", "pressure", "rho_b", "grad_rho_b"]

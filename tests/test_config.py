@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from taichi_tube import config
 from taichi_tube.config import ConfigError, Scene, load_scene, rotation_matrix_xyz_deg, validate
 
 # A dam break in a rotated box tank with a ball and a spinning capsule.
@@ -36,7 +37,7 @@ simulation:
   end_time: 1.0
   gravity: [0, 0, -9.81]
   precision: f64
-  viscosity: {method: standard, coefficient: 0.02}
+  viscosity: {method: xsph, coefficient: 0.02}
 fluid:
   density0: 998.2
   blocks:
@@ -135,10 +136,10 @@ def test_particle_counts_match_brute_force_lattice(tmp_path):
             # lattice centres lo + r + i d whose particle still fits in [lo, hi]
             brute = sum(1 for i in range(10_000) if lo + r + i * d + r <= hi + 1e-9 * d)
             assert n == brute
-    # SPlisHSPlasH's mass: a full lattice carries 0.8 of the block's rest mass
+    # a full lattice carries PARTICLE_VOLUME_FACTOR of the block's rest mass
     block = s.fluid.blocks[0]
     vol = np.prod(np.subtract(block.max, block.min))
-    assert s.n_fluid_particles() * s.particle_mass == pytest.approx(0.8 * s.fluid.density0 * vol, rel=1e-9)
+    assert s.n_fluid_particles() * s.particle_mass == pytest.approx(config.PARTICLE_VOLUME_FACTOR * s.fluid.density0 * vol, rel=1e-9)
     assert s.support_radius == pytest.approx(2.0 * s.particle_diameter)
 
 

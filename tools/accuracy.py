@@ -198,13 +198,13 @@ def print_accuracy(rows, ratios):
     print("\nMax abs error of rho_B over d/h in [-0.5, 1] (rho0 = 1), against accurate integration of Eq. 8")
     for ratio in ratios:
         print(f"\nh/R = {ratio}" + ("   (plane: h/R = 0)" if ratio == ratios[0] else ""))
-        print(f"{'method':<18}" + "".join(f"{s:>18}" for s in shapes_))
+        print(f"{'method':<18}" + "".join(f"{s:>20}" for s in shapes_))
         for m in methods:
             cells = []
             for s in shapes_:
                 match = [r for r in rows if r["method"] == m and r["shape"] == s
                          and (r["h_over_R"] == ratio or s == "plane")]
-                cells.append(f"{match[0]['max_abs_error']:18.2e}" if match else f"{'':>18}")
+                cells.append(f"{match[0]['max_abs_error']:20.2e}" if match else " " * 20)
             print(f"{m:<18}" + "".join(cells))
 
 

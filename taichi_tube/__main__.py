@@ -1,0 +1,57 @@
+"""Command line: ``taichi-tube run|validate scene.yaml`` (same as ``python -m taichi_tube``)."""
+import argparse
+import sys
+
+from taichi_tube.config import ConfigError, load_scene, validate
+
+
+def _parser():
+    ap = argparse.ArgumentParser(prog="taichi-tube", description="Batch SPH fluid simulation with Tube Maps "
+                                                                 "boundary handling")
+    sub = ap.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run a scene and write a ParaView time series")
+    run.add_argument("scene", help="YAML scene file")
+    run.add_argument("--out", help="output directory (default: output.directory or outputs/<name>)")
+    stop = run.add_mutually_exclusive_group()
+    stop.add_argument("--end-time", type=float, help="simulated seconds (overrides simulation.end_time)")
+    stop.add_argument("--steps", type=int, help="number of time steps instead of an end time")
+    run.add_argument("--arch", choices=["cpu", "cuda"], help="overrides simulation.arch")
+    run.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                     help="override a scene value, e.g. --set boundary.order=1 (repeatable)")
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    check = sub.add_parser("validate", help="check a scene without running it")
+    check.add_argument("scene")
+    check.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE")
+    return ap
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    overrides = list(args.set)
+    try:
+        if args.command == "validate":
+            print(validate(args.scene, overrides))
+            return 0
+        if args.arch:
+            overrides.append(f"simulation.arch={args.arch}")
+        if args.end_time is not None and args.end_time <= 0:
+            raise ConfigError(args.scene, [("--end-time", f"must be > 0 (got {args.end_time})")])
+        if args.steps is not None and args.steps <= 0:
+            raise ConfigError(args.scene, [("--steps", f"must be > 0 (got {args.steps})")])
+        scene = load_scene(args.scene, overrides)
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    from taichi_tube.runner import run
+    from taichi_tube.sim import SimulationError
+    try:
+        result = run(scene, out_dir=args.out, end_time=args.end_time, steps=args.steps,
+                     progress=not args.no_progress)
+    except SimulationError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    return 130 if result.status == "interrupted" else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,60 @@
+"""Tube Maps boundary handling on analytic solids: the closed form (boundary/tube.py) evaluated
+per fluid particle from the exact d, n, H, K of every solid entry within the support radius."""
+import taichi as ti
+
+from taichi_tube.boundary import tube
+from taichi_tube.boundary.base import BoundaryMethod
+
+
+@ti.data_oriented
+class TubeMapsBoundary(BoundaryMethod):
+    """rho_B = sum over solids of the Tube Maps value (order 0: the planar baseline).
+
+    Sharp points (box edges and corners) and curvatures above the threshold use order 0
+    (paper §6). The gradient is d rho_B / d d times the normal (H and K are taken as constant
+    along the normal, as in the paper).
+    """
+
+    name = "tube_maps"
+
+    def __init__(self, particles, solids, support_radius, order=2, curvature_threshold=1.0, factor=5.0):
+        super().__init__(particles, solids, support_radius)
+        self.order = order
+        self.evaluate = tube.tube_func(order, float(factor), float(curvature_threshold))
+
+    def update(self) -> None:
+        self.near_boundary[None] = 0
+        self._update()
+
+    @ti.kernel
+    def _update(self):
+        for i in range(self.p.n[None]):
+            x = self.p.x[i]
+            rho_b = 0.0 * x[0]
+            grad = ti.Vector([0.0, 0.0, 0.0]) * x[0]
+            vb_dot_grad = 0.0 * x[0]
+            strongest = 0.0 * x[0]
+            owner = -1
+            closest_point = x
+            for s in range(self.solids.num_entries):
+                phi, normal, closest, H, K, sharp, vb = self.solids.query(s, x)
+                if phi < self.h:
+                    if sharp:
+                        H = 0.0 * H
+                        K = 0.0 * K
+                    value, slope = self.evaluate(phi, H, K, self.h)
+                    g = slope * normal
+                    rho_b += value
+                    grad += g
+                    vb_dot_grad += vb.dot(g)
+                    if value > strongest:
+                        strongest = value
+                        owner = self.solids.owner[s]
+                        closest_point = closest
+            self.p.rho_b[i] = rho_b
+            self.p.grad_rho_b[i] = grad
+            self.vb_dot_grad[i] = vb_dot_grad
+            self.solid[i] = owner
+            self.closest[i] = closest_point
+            if owner >= 0:
+                ti.atomic_add(self.near_boundary[None], 1)

@@ -1,0 +1,116 @@
+"""A batch run: build the simulation, step to the end time, export frames, write the manifest.
+
+Outputs in ``outputs/<scene>/`` (or ``--out``): ``fluid.pvd`` + ``fluid_NNNNN.vtu`` (particles),
+``solid_<name>.pvd`` + frames (surfaces; one frame for a static solid), ``manifest.json``
+(resolved config, versions, phase timings, what was skipped, counters, status).
+Nothing is written before the scene has validated and the solver is built.
+"""
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from taichi_tube import runtime
+from taichi_tube.io.vtk import OutputDirectory, write_manifest
+from taichi_tube.sim import Simulation
+
+EXPORT_NAMES = {"velocity": "v", "density": "rho", "pressure": "pressure", "rho_b": "rho_b",
+                "grad_rho_b": "grad_rho_b"}
+
+
+@dataclass
+class RunResult:
+    directory: Path
+    frames: int
+    status: str
+    summary: dict
+
+
+class _Exporter:
+    def __init__(self, sim, out: OutputDirectory):
+        self.sim = sim
+        cfg = sim.scene.output
+        self.fluid = out.series("fluid")
+        self.fields = list(cfg.fields)
+        self.solids = []
+        if cfg.write_solids:
+            self.extent = float(np.max(np.subtract(*sim.scene.domain_bounds()[::-1])))
+            moving = sim.parts.solids.moving
+            self.solids = [(out.mesh_series(f"solid_{c.name}"), moving[k])
+                           for k, c in enumerate(sim.parts.solids.configs)]
+        self.frames = 0
+
+    def write(self):
+        sim = self.sim
+        if "pressure" in self.fields:
+            sim.pressure_for_export()
+        names = ["x"] + [EXPORT_NAMES[f] for f in self.fields]
+        data = sim.particles.to_numpy(names)
+        self.fluid.write_frame(sim.time, data.pop("x"), {f: data[EXPORT_NAMES[f]] for f in self.fields})
+        if self.solids:
+            meshes = sim.parts.solids.surface_meshes(sim.time, self.extent)
+            for (writer, moving), (name, vertices, faces) in zip(self.solids, meshes):
+                if moving or self.frames == 0:
+                    writer.write_frame(sim.time, vertices, faces)
+        self.frames += 1
+
+
+def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print) -> RunResult:
+    """Run ``scene`` (a validated :class:`taichi_tube.config.Scene`) to its end time (or ``end_time``
+    seconds, or ``steps`` steps). Initialises Taichi with the scene's arch and precision."""
+    sim_cfg = scene.simulation
+    runtime.init(arch=sim_cfg.arch, precision=sim_cfg.precision)
+    t_build = time.perf_counter()
+    sim = Simulation(scene)
+    build_seconds = time.perf_counter() - t_build
+    end = sim_cfg.end_time if end_time is None else float(end_time)
+    out = OutputDirectory(out_dir or scene.output_directory)
+    out.start()
+    exporter = _Exporter(sim, out)
+    frame_dt = 1.0 / scene.output.fps
+    next_frame = 0.0
+    for line in sim.skipped:
+        log(f"skipped: {line}")
+
+    bar = _progress(progress, end if steps is None else steps, steps is not None)
+    status = "completed"
+    wall = time.perf_counter()
+    try:
+        while (sim.time < end - 1e-12) if steps is None else (sim.steps < steps):
+            if sim.time >= next_frame - 1e-12:
+                sim._phase("export", exporter.write)
+                next_frame += frame_dt
+            dt = sim.step()
+            if bar is not None:
+                bar.update(1 if steps is not None else dt)
+                elapsed = time.perf_counter() - wall
+                bar.set_postfix_str(f"t={sim.time:.3f}s steps/s={sim.steps / max(elapsed, 1e-9):.1f} "
+                                    f"particles={sim.particles.num_active}", refresh=False)
+        sim._phase("export", exporter.write)
+    except KeyboardInterrupt:
+        status = "interrupted"
+        log("interrupted: the frames written so far are complete")
+    except Exception as err:
+        status = f"failed: {err}"
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+        wall = time.perf_counter() - wall
+        summary = sim.summary()
+        summary.update(status=status, frames=exporter.frames, build_s=build_seconds, wall_s=wall,
+                       ms_per_step=1e3 * wall / max(sim.steps, 1))
+        timings = {name: round(seconds, 6) for name, seconds in sorted(sim.timings.items())}
+        write_manifest(out.path, dict(scene.resolved_dict(), summary=summary), timings, sim.skipped)
+    log(f"{status}: {sim.steps} steps, {exporter.frames} frames, {summary['ms_per_step']:.1f} ms/step, "
+        f"{summary['pushed_out_particles']} particles pushed out of solids -> {out.path}")
+    return RunResult(out.path, exporter.frames, status, summary)
+
+
+def _progress(enabled, total, by_steps):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+    return tqdm(total=total, unit="step" if by_steps else "s", dynamic_ncols=True,
+                bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} {unit} [{elapsed}<{remaining}{postfix}]")

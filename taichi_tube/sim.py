@@ -1,0 +1,115 @@
+"""The step loop: a fixed phase order, a timer per phase, and the run (export, manifest, progress).
+
+One step (DESIGN.md "The data that flows through one step"):
+  solids     prescribed motion -> poses (skipped when every solid is static)
+  neighbors  cell grid + neighbour lists (particles re-sorted by cell every sort_every steps)
+  boundary   rho_B, grad rho_B per particle (Tube Maps)
+  density    rho and the DFSPH factor
+  divergence divergence-free solve (warm-started)
+  forces     gravity, viscosity
+  pressure   constant-density solve (warm-started)
+  advect     x += dt v, push particles found inside a solid back out
+  check      max speed (CFL step size for the next step) and non-finite values
+"""
+import time
+from collections import defaultdict
+
+from taichi_tube import scene as scene_builder
+from taichi_tube.sph.integrate import Integrator
+
+
+class SimulationError(RuntimeError):
+    """The simulation cannot go on (a non-finite value, a blown-up particle)."""
+
+
+class Simulation:
+    """A scene's solver objects and its clock. Taichi must be initialised before construction."""
+
+    def __init__(self, scene):
+        self.scene = scene
+        self.parts = scene_builder.build(scene)
+        self.particles = self.parts.particles
+        self.integrator = Integrator(self.particles, scene.simulation.gravity)
+        self.time = 0.0
+        self.steps = 0
+        ts = scene.simulation.time_step
+        self.dt = ts.initial
+        self.timings = defaultdict(float)
+        self.counters = defaultdict(int)
+        self.max_speed = 0.0
+        self.skipped = list(self.parts.skipped)
+        self._sort_every = scene.simulation.sort_every
+
+    # ------------------------------------------------------------------ one step
+    def _phase(self, name, fn, *args):
+        start = time.perf_counter()
+        result = fn(*args)
+        self.timings[name] += time.perf_counter() - start
+        return result
+
+    def _neighbors(self):
+        p, grid = self.particles, self.parts.grid
+        grid.build(p.x, p.n)
+        if self._sort_every and self.steps % self._sort_every == 0:
+            p.reorder(grid.sort_order())
+            grid.build(p.x, p.n)
+
+    def _forces(self, dt):
+        self.integrator.add_gravity(dt)
+        if self.parts.viscosity is not None:
+            self.parts.viscosity.apply()
+
+    def _advect(self, dt):
+        self.integrator.advect(dt)
+        self.counters["pushed_out"] += self.parts.boundary.push_out()
+
+    def step(self) -> float:
+        """Advance by one time step; returns the step size used."""
+        dt = self.dt
+        parts = self.parts
+        if parts.solids.any_moving:
+            self._phase("solids", parts.solids.advance, self.time)
+        self._phase("neighbors", self._neighbors)
+        self._phase("boundary", parts.boundary.update)
+        self._phase("density", parts.solver.compute_density_and_factor)
+        if self.scene.simulation.solver.divergence_solver:
+            self.counters["divergence_iterations"] += self._phase("divergence", parts.solver.solve_divergence, dt)
+        self._phase("forces", self._forces, dt)
+        self.counters["pressure_iterations"] += self._phase("pressure", parts.solver.solve_density, dt)
+        self._phase("advect", self._advect, dt)
+        self._phase("reactions", parts.boundary.collect_reactions)
+        speed, bad = self._phase("check", self.integrator.check)
+        self.steps += 1
+        self.time += dt
+        if bad is not None:
+            quantity, index = bad
+            raise SimulationError(f"step {self.steps} (t = {self.time:.6g} s): non-finite {quantity} at particle "
+                                  f"{index}; the run is unstable: lower simulation.time_step.max or cfl, or "
+                                  f"check the scene for overlapping solids")
+        self.max_speed = speed
+        self.dt = self._next_dt(speed)
+        return dt
+
+    def _next_dt(self, speed):
+        ts = self.scene.simulation.time_step
+        if not ts.adaptive:
+            return ts.initial
+        if speed <= 0.0:
+            return ts.max
+        return min(ts.max, max(ts.min, ts.cfl * self.scene.particle_diameter / speed))
+
+    # ------------------------------------------------------------------ state for export
+    def pressure_for_export(self):
+        self.parts.solver.compute_pressure(self.dt)
+
+    def summary(self) -> dict:
+        steps = max(self.steps, 1)
+        return {
+            "steps": self.steps,
+            "simulated_time_s": self.time,
+            "particles": self.particles.num_active,
+            "pushed_out_particles": self.counters["pushed_out"],
+            "mean_pressure_iterations": self.counters["pressure_iterations"] / steps,
+            "mean_divergence_iterations": self.counters["divergence_iterations"] / steps,
+            "particles_near_boundary_last_step": int(self.parts.boundary.near_boundary[None]),
+        }

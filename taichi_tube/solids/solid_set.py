@@ -1,0 +1,114 @@
+"""All solids of a scene as Taichi fields: shape, pose, velocity, and the force the fluid exerts.
+
+Each configured solid becomes one or more *entries* (analytic shapes in the solid's body frame);
+a box container becomes its six faces as planes (see :func:`entries_of`). Queries transform the
+point into the body frame, so a rigidly moving solid is never rebuilt, only its pose is updated.
+Forces and torques are accumulated per configured solid (its *owner* index).
+"""
+import numpy as np
+import taichi as ti
+
+from taichi_tube import runtime
+from taichi_tube.geometry import shapes
+from taichi_tube.solids.animated import PrescribedMotion
+
+
+def entries_of(solid_config, support_radius):
+    """The analytic shapes that represent one configured solid.
+
+    A box *container* (the dam-break tank) is represented by its six faces as planes: each
+    face's half-space is exact, so near a concave edge both walls contribute, where the box SDF
+    would only see the nearest one (the closed form assumes a smooth surface, paper §6). The
+    only error is the quarter-space behind an edge, counted by both faces. A box obstacle keeps
+    its SDF; points whose closest point is on an edge or corner are flagged sharp and use the
+    planar order.
+    """
+    shape = solid_config.build_shape(support_radius)
+    if isinstance(shape, shapes.Box) and shape.container:
+        faces = []
+        for axis in range(3):
+            for sign in (-1.0, 1.0):
+                outward = sign * shape.rotation[:, axis]
+                point = shape.center + shape.half_extents[axis] * outward
+                faces.append(shapes.Plane(point, -outward))
+        return faces
+    return [shape]
+
+
+@ti.data_oriented
+class SolidSet:
+    """Solids as fields; ``advance(t)`` moves the prescribed ones."""
+
+    def __init__(self, solid_configs, support_radius):
+        self.configs = list(solid_configs)
+        self.names = [c.name for c in self.configs]
+        self.motions = [PrescribedMotion(c.motion) for c in self.configs]
+        entries, owners = [], []
+        for owner, config in enumerate(self.configs):
+            for entry in entries_of(config, support_radius):
+                entries.append(entry)
+                owners.append(owner)
+        self.entries = entries
+        self.entry_owner = owners
+        self.num_entries = len(entries)
+        self.num_solids = len(self.configs)
+        real = runtime.real()
+        count, solids = max(self.num_entries, 1), max(self.num_solids, 1)
+        self.kind = ti.field(ti.i32, count)
+        self.params = ti.Vector.field(shapes.PARAM_SIZE, real, count)
+        self.owner = ti.field(ti.i32, count)
+        self.rotation = ti.Matrix.field(3, 3, real, solids)       # per owner: x_w = R x_b + c
+        self.translation = ti.Vector.field(3, real, solids)
+        self.linear_velocity = ti.Vector.field(3, real, solids)   # c_dot
+        self.angular_velocity = ti.Vector.field(3, real, solids)
+        self.force = ti.Vector.field(3, real, solids)             # exerted by the fluid [N]
+        self.torque = ti.Vector.field(3, real, solids)            # about the solid's c [N m]
+        dtype = runtime.np_real()
+        if self.num_entries:
+            self.kind.from_numpy(np.array([e.kind for e in entries], dtype=np.int32))
+            self.params.from_numpy(np.stack([e.pack() for e in entries]).astype(dtype))
+            self.owner.from_numpy(np.array(owners, dtype=np.int32))
+        self.moving = [m.moving for m in self.motions]
+        self.advance(0.0, force=True)
+
+    @property
+    def any_moving(self) -> bool:
+        return any(self.moving)
+
+    def advance(self, t: float, force: bool = False) -> None:
+        """Set the poses and velocities of the moving solids at time t (a few floats each)."""
+        for k, motion in enumerate(self.motions):
+            if motion.moving or force:
+                R, c = motion.pose(t)
+                v, w = motion.velocity(t)
+                self.rotation[k] = R.tolist()
+                self.translation[k] = c.tolist()
+                self.linear_velocity[k] = v.tolist()
+                self.angular_velocity[k] = w.tolist()
+
+    def pose(self, k: int, t: float):
+        return self.motions[k].pose(t)
+
+    @ti.func
+    def query(self, s, x):
+        """Entry s at world point x: (phi, normal, closest, H, K, sharp, velocity at closest)."""
+        o = self.owner[s]
+        R = self.rotation[o]
+        c = self.translation[o]
+        phi, n_b, closest_b, H, K, sharp = shapes.shape_query(self.kind[s], self.params[s], R.transpose() @ (x - c))
+        closest = R @ closest_b + c
+        velocity = self.linear_velocity[o] + self.angular_velocity[o].cross(closest - c)
+        return phi, R @ n_b, closest, H, K, sharp, velocity
+
+    def surface_meshes(self, t: float, extent: float):
+        """(name, vertices, faces) of every solid in its pose at time t, for export."""
+        meshes = []
+        for k, config in enumerate(self.configs):
+            vertices, faces = config.build_shape().surface_mesh(extent)
+            R, c = self.pose(k, t)
+            meshes.append((config.name, vertices @ R.T + c, faces))
+        return meshes
+
+    def clear_forces(self):
+        self.force.fill(0)
+        self.torque.fill(0)

@@ -1,0 +1,178 @@
+"""Divergence-free SPH (Bender & Koschier 2015, 2017), SPlisHSPlasH's default pressure solver.
+
+Densities are normalised by rho0 (rho_hat = rho / rho0) and particle volumes are V = m / rho0,
+as in SPlisHSPlasH. The boundary enters the way SPlisHSPlasH's implicit (density-map) path does:
+    rho_hat_i  = V (W(0) + sum_j W_ij) + rho_B_i                        (rho_B dimensionless)
+    d rho_hat_i / d x_i = sum_j V grad W_ij + grad rho_B_i
+    D rho_hat_i / Dt    = sum_j V (v_i - v_j) . grad W_ij + (v_i - v_b) . grad rho_B_i
+    a_i = - sum_j V (kappa_i + kappa_j) grad W_ij - kappa_i grad rho_B_i
+The boundary is not a movable particle, so it adds no |grad|^2 term of its own to the DFSPH
+factor. The reaction on the solid, m_i kappa_i grad rho_B_i per iteration, is accumulated per
+particle in ``boundary.reaction`` (force the fluid exerts on the boundary).
+
+Stiffness values are stored as K = kappa dt^2, which does not depend on the step size (for the
+divergence solver rho_adv is the rate times dt, so the same K = kappa_v dt^2). Each solver is
+warm-started with half of the last step's total K (Bender & Koschier 2017), then iterates.
+"""
+import taichi as ti
+
+from taichi_tube import runtime
+from taichi_tube.sph.kernel import cubic_grad_w, cubic_w
+
+MIN_NEIGHBORS_DIVERGENCE = 20     # SPlisHSPlasH: no divergence correction for sparse particles (3D)
+MIN_ITERATIONS = 2
+
+
+@ti.data_oriented
+class DFSPH:
+    """Pressure solver over ``particles`` with neighbour lists from ``grid`` and a boundary."""
+
+    def __init__(self, particles, grid, boundary, solver_config):
+        self.p = particles
+        self.grid = grid
+        self.boundary = boundary
+        self.cfg = solver_config
+        self.h = 4.0 * particles.particle_radius
+        real = runtime.real()
+        n = particles.n_max
+        self.factor = ti.field(real, n)          # DFSPH alpha_i [m^2]
+        self.rho_adv = ti.field(real, n)         # predicted rho_hat (density) or its rate (divergence)
+        self.stiffness = ti.field(real, n)       # K_i = kappa_i dt^2, summed over the step
+        self.stiffness_v = ti.field(real, n)     # K_v,i = kappa_v,i dt^2
+        self.increment = ti.field(real, n)       # this iteration's K or K_v
+        self.kappa = ti.field(real, n)           # the kappa being applied
+        # Only the warm-start values outlive a step, so only they follow particle reordering.
+        particles.register(self.stiffness, "stiffness")
+        particles.register(self.stiffness_v, "stiffness_v")
+        self.error_sum = ti.field(real, ())
+        self.last_iterations = 0
+        self.last_iterations_v = 0
+
+    # ------------------------------------------------------------------ density and factor
+    @ti.func
+    def _density_task(self, i, j, sums: ti.template()):
+        sums += cubic_w((self.p.x[i] - self.p.x[j]).norm(), self.h)
+
+    @ti.func
+    def _factor_task(self, i, j, sums: ti.template()):
+        g = self.p.volume * cubic_grad_w(self.p.x[i] - self.p.x[j], self.h)
+        sums[0] += g[0]
+        sums[1] += g[1]
+        sums[2] += g[2]
+        sums[3] += g.dot(g)
+
+    @ti.kernel
+    def compute_density_and_factor(self):
+        """rho and the DFSPH factor alpha_i = 1 / (|d rho_hat/d x_i|^2 + sum_j |V grad W_ij|^2)."""
+        for i in range(self.p.n[None]):
+            w_sum = cubic_w(0.0, self.h)
+            self.grid.for_all_neighbors(i, self._density_task, w_sum)
+            rho_hat = self.p.volume * w_sum + self.p.rho_b[i]
+            self.p.rho[i] = self.p.rho0 * rho_hat
+            sums = ti.Vector([0.0, 0.0, 0.0, 0.0])
+            self.grid.for_all_neighbors(i, self._factor_task, sums)
+            grad_i = ti.Vector([sums[0], sums[1], sums[2]]) + self.p.grad_rho_b[i]
+            denom = grad_i.dot(grad_i) + sums[3]
+            self.factor[i] = 0.0
+            if denom > 1.0e-6 / (self.h * self.h):
+                self.factor[i] = 1.0 / denom
+
+    # ------------------------------------------------------------------ shared pieces
+    @ti.func
+    def _rate_task(self, i, j, rate: ti.template()):
+        rate += self.p.volume * (self.p.v[i] - self.p.v[j]).dot(cubic_grad_w(self.p.x[i] - self.p.x[j], self.h))
+
+    @ti.func
+    def _density_rate(self, i):
+        """D rho_hat_i / Dt from the current velocities, boundary included."""
+        rate = 0.0 * self.p.rho[i]
+        self.grid.for_all_neighbors(i, self._rate_task, rate)
+        return rate + self.p.v[i].dot(self.p.grad_rho_b[i]) - self.boundary.vb_dot_grad[i]
+
+    @ti.func
+    def _pressure_task(self, i, j, acc: ti.template()):
+        acc -= self.p.volume * (self.kappa[i] + self.kappa[j]) * cubic_grad_w(self.p.x[i] - self.p.x[j], self.h)
+
+    @ti.kernel
+    def _apply(self, source: ti.template(), scale: float, dt: float):
+        """v_i += dt a_i with kappa_i = scale * source_i; accumulates the boundary reaction."""
+        for i in range(self.p.n[None]):
+            self.kappa[i] = scale * source[i]
+        for i in range(self.p.n[None]):
+            acc = ti.Vector([0.0, 0.0, 0.0]) * self.p.rho[i]
+            self.grid.for_all_neighbors(i, self._pressure_task, acc)
+            boundary_acc = -self.kappa[i] * self.p.grad_rho_b[i]
+            self.boundary.reaction[i] -= self.p.mass * boundary_acc
+            self.p.v[i] += dt * (acc + boundary_acc)
+
+    @ti.kernel
+    def _add_increment(self, stiffness: ti.template()):
+        """This iteration's stiffness increment (rho_adv - target) alpha_i, summed into ``stiffness``."""
+        for i in range(self.p.n[None]):
+            k = self.rho_adv[i] * self.factor[i]
+            self.increment[i] = k
+            stiffness[i] += k
+
+    def _iterate(self, predict, stiffness, scale, dt, tolerance, max_iterations, min_iterations):
+        """Warm start, then predict / correct until the average error is within tolerance."""
+        n = max(self.p.num_active, 1)
+        if self.cfg.warm_start:
+            self._halve(stiffness)
+            self._apply(stiffness, scale, dt)
+        else:
+            stiffness.fill(0)
+        iterations = 0
+        while iterations < max_iterations:
+            predict(dt)
+            if iterations >= min_iterations and self.error_sum[None] / n <= tolerance:
+                break
+            self._add_increment(stiffness)
+            self._apply(self.increment, scale, dt)
+            iterations += 1
+        return iterations
+
+    @ti.kernel
+    def _halve(self, stiffness: ti.template()):
+        for i in range(self.p.n[None]):
+            stiffness[i] *= 0.5
+
+    # ------------------------------------------------------------------ density solver
+    @ti.kernel
+    def _predict_density(self, dt: float):
+        """rho_adv = max(rho_hat*, 1) - 1, the predicted compression (never tension)."""
+        self.error_sum[None] = 0.0
+        for i in range(self.p.n[None]):
+            predicted = self.p.rho[i] / self.p.rho0 + dt * self._density_rate(i)
+            self.rho_adv[i] = ti.max(predicted, 1.0) - 1.0
+            self.error_sum[None] += self.rho_adv[i]
+
+    def solve_density(self, dt: float) -> int:
+        """Correct velocities so that the predicted density is rho0 (average error <= max_error %)."""
+        self.last_iterations = self._iterate(self._predict_density, self.stiffness, 1.0 / (dt * dt), dt,
+                                             self.cfg.max_error * 0.01, self.cfg.max_iterations, MIN_ITERATIONS)
+        return self.last_iterations
+
+    # ------------------------------------------------------------------ divergence solver
+    @ti.kernel
+    def _predict_divergence(self, dt: float):
+        """rho_adv = max(D rho_hat / Dt, 0) dt for particles with enough neighbours."""
+        self.error_sum[None] = 0.0
+        for i in range(self.p.n[None]):
+            rate = 0.0 * self.p.rho[i]
+            if self.grid.num_neighbors[i] >= MIN_NEIGHBORS_DIVERGENCE:
+                rate = ti.max(self._density_rate(i), 0.0)
+            self.rho_adv[i] = rate * dt
+            self.error_sum[None] += rate
+
+    def solve_divergence(self, dt: float) -> int:
+        """Correct velocities so that D rho / Dt = 0 (average error <= max_error_v % per second)."""
+        self.last_iterations_v = self._iterate(self._predict_divergence, self.stiffness_v, 1.0 / (dt * dt), dt,
+                                               self.cfg.max_error_v * 0.01 / dt, self.cfg.max_iterations_v, 1)
+        return self.last_iterations_v
+
+    # ------------------------------------------------------------------ output
+    @ti.kernel
+    def compute_pressure(self, dt: float):
+        """p_i = kappa_i rho_i^2 / rho0 (a_i = -sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij)."""
+        for i in range(self.p.n[None]):
+            self.p.pressure[i] = self.stiffness[i] / (dt * dt) * self.p.rho[i] * self.p.rho[i] / self.p.rho0
