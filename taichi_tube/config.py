@@ -172,6 +172,9 @@ class SimulationConfig(_Model):
     solver: SolverConfig = SolverConfig()
     viscosity: ViscosityConfig = ViscosityConfig()
     sort_every: int = Field(100, ge=0)         # steps between particle sorts by cell; 0: never
+    # Damped settling steps before t = 0, velocities zeroed after each (Simulation.relax): the
+    # initial lattice creeps into hydrostatic balance against the walls. 0: start as configured.
+    relax_steps: int = Field(0, ge=0)
 
 
 # ----------------------------------------------------------------------------- fluid
@@ -456,10 +459,11 @@ class Scene(_Model):
         return Path(self.output.directory) if self.output.directory else Path("outputs") / self.name
 
     def block_particle_counts(self) -> list[tuple[int, int, int]]:
-        """Particles per axis of each block on a lattice of spacing 2r: floor(extent / 2r)
-        (a small tolerance absorbs rounding of extents that are whole multiples)."""
+        """Particles per axis of each block, sampled as SPlisHSPlasH does (denseMode 0,
+        SimulatorBase.cpp): round(extent / 2r) - 1 particles at min + 2r (1 + j), so the lattice
+        keeps about 2r from the block's faces (near a wall's rest distance, see scene.py)."""
         d = self.particle_diameter
-        return [tuple(int(math.floor((hi - lo) / d + 1e-6)) for lo, hi in zip(b.min, b.max))
+        return [tuple(max(int(round((hi - lo) / d)) - 1, 0) for lo, hi in zip(b.min, b.max))
                 for b in self.fluid.blocks]
 
     def n_fluid_particles(self) -> int:
@@ -539,7 +543,8 @@ class Scene(_Model):
             for axis, n in enumerate(counts):
                 if n == 0:
                     out.append((f"fluid.blocks[{i}]", f"empty fluid block: its extent {b.max[axis] - b.min[axis]:g} m "
-                                f"along {'xyz'[axis]} is smaller than one particle diameter ({d:g} m); enlarge "
+                                f"along {'xyz'[axis]} holds no particle (it needs at least 1.5 particle diameters, "
+                                f"{1.5 * d:g} m); enlarge "
                                 f"the block or reduce simulation.particle_radius"))
                     break
         return out

@@ -39,6 +39,7 @@ class Simulation:
         self.max_speed = 0.0
         self.skipped = list(self.parts.skipped)
         self._sort_every = scene.simulation.sort_every
+        self.relax(scene.simulation.relax_steps)
 
     # ------------------------------------------------------------------ one step
     def _phase(self, name, fn, *args):
@@ -63,9 +64,39 @@ class Simulation:
         self.integrator.advect(dt)
         self.counters["pushed_out"] += self.parts.boundary.push_out()
 
+    def relax(self, steps: int) -> None:
+        """Settle the initial state before t = 0 (damped settling): ``steps`` steps at the maximum
+        step size, each followed by v = 0, so the fluid creeps into hydrostatic balance instead of
+        falling into it. The initial lattice is not at rest against a wall: a layer closer than the
+        rest distance (about 1.75 r, gamma extends the wall h/factor into the fluid) starts
+        compressed and the first step would turn that into velocities of metres per second; a layer
+        farther away falls and sloshes. Initial velocities are restored afterwards; the clock,
+        counters and warm-start values start afresh."""
+        if steps <= 0:
+            return
+        p = self.particles
+        v0 = p.v.to_numpy()
+        dt = self.scene.simulation.time_step.max
+        for _ in range(steps):
+            self._one_step(dt)
+            p.v.fill(0)
+        p.v.from_numpy(v0)
+        self.parts.solver.stiffness.fill(0)
+        self.parts.solver.stiffness_v.fill(0)
+        self.steps, self.time = 0, 0.0
+        self.counters.clear()
+        self.timings.clear()
+        self.skipped.append(f"initial state: {steps} damped settling steps before t = 0 (v = 0 after each)")
+
     def step(self) -> float:
         """Advance by one time step; returns the step size used."""
         dt = self.dt
+        speed = self._one_step(dt)
+        self.max_speed = speed
+        self.dt = self._next_dt(speed)
+        return dt
+
+    def _one_step(self, dt):
         parts = self.parts
         if parts.solids.any_moving:
             self._phase("solids", parts.solids.advance, self.time)
@@ -86,9 +117,7 @@ class Simulation:
             raise SimulationError(f"step {self.steps} (t = {self.time:.6g} s): non-finite {quantity} at particle "
                                   f"{index}; the run is unstable: lower simulation.time_step.max or cfl, or "
                                   f"check the scene for overlapping solids")
-        self.max_speed = speed
-        self.dt = self._next_dt(speed)
-        return dt
+        return speed
 
     def _next_dt(self, speed):
         ts = self.scene.simulation.time_step

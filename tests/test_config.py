@@ -133,13 +133,11 @@ def test_particle_counts_match_brute_force_lattice(tmp_path):
     d, r = s.particle_diameter, s.simulation.particle_radius
     for block, counts in zip(s.fluid.blocks, s.block_particle_counts()):
         for lo, hi, n in zip(block.min, block.max, counts):
-            # lattice centres lo + r + i d whose particle still fits in [lo, hi]
-            brute = sum(1 for i in range(10_000) if lo + r + i * d + r <= hi + 1e-9 * d)
+            # SPlisHSPlasH's lattice: centres lo + d (1 + i) at least half a diameter inside hi
+            brute = sum(1 for i in range(10_000) if lo + d * (1 + i) <= hi - 0.5 * d + 1e-9 * d)
             assert n == brute
-    # a full lattice carries PARTICLE_VOLUME_FACTOR of the block's rest mass
-    block = s.fluid.blocks[0]
-    vol = np.prod(np.subtract(block.max, block.min))
-    assert s.n_fluid_particles() * s.particle_mass == pytest.approx(config.PARTICLE_VOLUME_FACTOR * s.fluid.density0 * vol, rel=1e-9)
+    # each lattice particle carries PARTICLE_VOLUME_FACTOR of its lattice cell's rest mass
+    assert s.particle_mass == pytest.approx(config.PARTICLE_VOLUME_FACTOR * s.fluid.density0 * d ** 3, rel=1e-12)
     assert s.support_radius == pytest.approx(2.0 * s.particle_diameter)
 
 

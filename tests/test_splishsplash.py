@@ -99,7 +99,7 @@ def test_bad_scene_input_names_the_parameter(kw, word):
 def test_child_failure_is_an_error_not_a_crash():
     scene = _scene(3)
     scene["RigidBodies"][0]["geometryFile"] = str(_PATH.parent / "no_such_mesh.obj")
-    with pytest.raises(RuntimeError, match="SPlisHSPlasH child exited"):
+    with pytest.raises(RuntimeError, match="SPlisHSPlasH child exited with"):
         sps.run_scene(scene, 1)
     with pytest.raises(ValueError, match="steps"):
         sps.run_scene(scene, 0)

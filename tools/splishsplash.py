@@ -239,7 +239,8 @@ def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 360
         result_file = folder / "result.json"
         if proc.returncode != 0 or not result_file.is_file():
             tail = (proc.stdout + proc.stderr)[-3000:]
-            raise RuntimeError(f"SPlisHSPlasH child exited with code {proc.returncode}; output tail:\n{tail}")
+            why = f"signal {-proc.returncode}" if proc.returncode < 0 else f"code {proc.returncode}"
+            raise RuntimeError(f"SPlisHSPlasH child exited with {why} (no result); output tail:\n{tail}")
         result = json.loads(result_file.read_text())
         if positions:
             result["x0"] = np.load(folder / "x0.npy")
@@ -341,7 +342,7 @@ def _report(method, runs):
     lines = [f"method {method} ({BOUNDARY_METHODS[method]}): {best['n_fluid_particles']} fluid particles"
              + (f", {best['n_boundary_particles']} boundary particles" if best["n_boundary_particles"] else ""),
              f"  ms/step best of {len(runs)}: {best['ms_per_step']:.2f}  (all: "
-             + ", ".join(f"{r['ms_per_step']:.2f}" for r in runs) + f"; min single step {best['step_ms_min']:.2f})",
+             + ", ".join(f"{r['ms_per_step']:.2f}" for r in runs) + f"; best run's single steps: min {best['step_ms_min']:.2f}, median {best['step_ms_median']:.2f})",
              f"  init (first run): setup {first['init_s']['setup']:.2f} s, boundary/maps {first['init_s']['boundary']:.2f} s"
              + ("  [" + ", ".join(f"{k} {v:.0f} ms" for k, v in dm.items()) + "]" if dm else ""),
              "  per step: " + ", ".join(f"{k} {v['total_ms'] / best['steps']:.2f} ms"
@@ -380,6 +381,9 @@ def main(argv=None):
     db.add_argument("--no-z-sort", action="store_true")
     db.add_argument("--threads", type=int, default=2, help="OMP_NUM_THREADS of the child")
     db.add_argument("--repeat", type=int, default=1, help="runs per method; the best is reported")
+    db.add_argument("--cache", type=pathlib.Path, default=None,
+                    help="keep SPlisHSPlasH's Cache/ (maps, boundary samples) in this folder across calls; "
+                         "default: a temporary one shared by the --repeat runs of one method")
     db.add_argument("--json", type=pathlib.Path, default=None, help="also write all runs to this file")
     args = ap.parse_args(argv)
     if not available():
@@ -394,10 +398,12 @@ def main(argv=None):
             map_cell=args.map_cell, map_resolution=args.map_resolution, tube_map_order=args.tube_order,
             tank_tube_map_order=args.tank_tube_order,
             z_sort=not args.no_z_sort)
-        with tempfile.TemporaryDirectory(prefix="splishsplash_cache_") as cache:
-            # the first run builds the maps; repeats of the same scene load them from this cache
-            runs = [run_scene(scene, args.steps, threads=args.threads, cache_dir=cache if args.repeat > 1 else None)
-                    for _ in range(args.repeat)]
+        with tempfile.TemporaryDirectory(prefix="splishsplash_cache_") as tmp_cache:
+            # the first run builds the maps; repeats of the same scene load them from the cache
+            cache = args.cache if args.cache is not None else (tmp_cache if args.repeat > 1 else None)
+            if args.cache is not None:
+                args.cache.mkdir(parents=True, exist_ok=True)
+            runs = [run_scene(scene, args.steps, threads=args.threads, cache_dir=cache) for _ in range(args.repeat)]
         everything[method] = {"scene": scene, "runs": runs}
         print(_report(method, runs), flush=True)
     if args.json is not None:

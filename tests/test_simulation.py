@@ -1,0 +1,103 @@
+"""The simulator end to end: stability of fluid at rest, conservation, failure on non-finite state,
+and the command line writing a ParaView series that meshio reads back."""
+import json
+
+import meshio
+import numpy as np
+import pytest
+
+from taichi_tube import load_scene
+from taichi_tube.__main__ import main
+from taichi_tube.sim import Simulation, SimulationError
+
+TANK_SCENE = """
+simulation:
+  particle_radius: 0.03
+  end_time: 1.0
+  time_step: {initial: 0.002, max: 0.004}
+  precision: f64
+  relax_steps: 300
+fluid:
+  blocks:
+    - {min: [0.0, 0.0, 0.0], max: [0.42, 0.48, 0.42]}
+solids:
+  - {name: tank, shape: box, center: [0.21, 0.4, 0.21], half_extents: [0.21, 0.4, 0.21], container: true}
+output: {fps: 10}
+"""
+
+
+@pytest.fixture(scope="module")
+def column(tmp_path_factory):
+    """A column of water at rest in a box tank, run for 1 s; per-step extremes are recorded."""
+    path = tmp_path_factory.mktemp("column") / "column.yaml"
+    path.write_text(TANK_SCENE)
+    scene = load_scene(path)
+    sim = Simulation(scene)
+    tank = scene.solids[0].build_shape()
+    history = []
+    while sim.time < scene.simulation.end_time:
+        sim.step()
+        if sim.steps % 10 == 0:
+            d = sim.particles.to_numpy(["x", "v", "rho"])
+            history.append(dict(t=sim.time, max_speed=np.linalg.norm(d["v"], axis=1).max(),
+                                mean_speed=np.linalg.norm(d["v"], axis=1).mean(),
+                                max_density=d["rho"].max(), min_phi=tank.phi(d["x"]).min()))
+    return scene, sim, history
+
+
+def test_column_stays_at_rest(column):
+    scene, sim, history = column
+    rho0 = scene.fluid.density0
+    assert max(h["max_density"] for h in history) / rho0 - 1.0 < 0.01      # density error < 1 %
+    assert min(h["min_phi"] for h in history) > 0.0                        # nobody crossed the wall
+    free_fall = np.sqrt(2 * 9.81 * 0.48)                                  # 3.1 m/s from the column's height
+    assert max(h["max_speed"] for h in history) < 0.25 * free_fall        # bounded: nothing falls or jets
+    assert np.mean([h["mean_speed"] for h in history]) < 0.05 * free_fall
+    assert sim.counters["pushed_out"] == 0
+
+
+def test_mass_is_conserved(column):
+    scene, sim, _ = column
+    from taichi_tube.scene import initial_particles
+    x0, _, _ = initial_particles(scene)
+    assert sim.particles.num_active == len(x0)
+    x = sim.particles.to_numpy(["x"])["x"]
+    assert np.isfinite(x).all()
+    assert sim.particles.mass * len(x) == pytest.approx(scene.particle_mass * len(x0), rel=1e-12)
+
+
+def test_non_finite_state_stops_with_step_and_quantity(column):
+    scene, sim, _ = column
+    v = sim.particles.v.to_numpy()
+    v[3] = [np.nan, 0.0, 0.0]
+    sim.particles.v.from_numpy(v)
+    with pytest.raises(SimulationError, match=r"step \d+ .*non-finite (velocity|position)"):
+        for _ in range(3):
+            sim.step()
+
+
+def test_cli_run_writes_series_that_meshio_reads(tmp_path):
+    scene = tmp_path / "tiny.yaml"
+    scene.write_text(TANK_SCENE.replace("0.48, 0.42]", "0.24, 0.42]").replace("relax_steps: 300", "relax_steps: 2"))
+    out = tmp_path / "out"
+    assert main(["run", str(scene), "--out", str(out), "--steps", "6", "--no-progress",
+                 "--set", "output.fps=1000"]) == 0
+    frames = sorted(out.glob("fluid_*.vtu"))
+    assert len(frames) >= 2
+    mesh = meshio.read(frames[-1])
+    assert {"velocity", "density", "pressure", "rho_b"} <= set(mesh.point_data)
+    assert np.isfinite(mesh.points).all() and len(mesh.points) > 0
+    assert (out / "fluid.pvd").exists() and (out / "solid_tank.pvd").exists()
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["config"]["summary"]["steps"] == 6
+    assert {"neighbors", "boundary", "pressure"} <= set(manifest["timings"])
+    assert any("static" in line for line in manifest["skipped"])
+
+
+def test_cli_bad_scene_fails_clearly_and_writes_nothing(tmp_path, capsys):
+    scene = tmp_path / "bad.yaml"
+    scene.write_text(TANK_SCENE.replace("particle_radius: 0.03", "particle_radius: -0.03"))
+    out = tmp_path / "never"
+    assert main(["run", str(scene), "--out", str(out), "--steps", "2", "--no-progress"]) == 2
+    assert "simulation.particle_radius" in capsys.readouterr().err
+    assert not out.exists()
