@@ -83,7 +83,7 @@ def build(scene) -> Parts:
     visc = scene.simulation.viscosity
     viscosity = None
     if visc.method == "xsph" and visc.coefficient > 0:
-        viscosity = XSPH(particles, grid, visc.coefficient)
+        viscosity = XSPH(particles, grid, visc.coefficient, solver.w)
     else:
         skipped.append("viscosity: none")
     if not scene.simulation.solver.divergence_solver:

@@ -10,6 +10,7 @@ One step (DESIGN.md "The data that flows through one step"):
   pressure   constant-density solve (warm-started)
   advect     x += dt v, push particles found inside a solid back out
   check      max speed (CFL step size for the next step) and non-finite values
+Forces on solids are summed only on request (:meth:`Simulation.solid_forces`).
 """
 import time
 from collections import defaultdict
@@ -108,7 +109,6 @@ class Simulation:
         self._phase("forces", self._forces, dt)
         self.counters["pressure_iterations"] += self._phase("pressure", parts.solver.solve_density, dt)
         self._phase("advect", self._advect, dt)
-        self._phase("reactions", parts.boundary.collect_reactions)
         speed, bad = self._phase("check", self.integrator.check)
         self.steps += 1
         self.time += dt
@@ -126,6 +126,11 @@ class Simulation:
         if speed <= 0.0:
             return ts.max
         return min(ts.max, max(ts.min, ts.cfl * self.scene.particle_diameter / speed))
+
+    def solid_forces(self):
+        """(force, torque) arrays of shape (num_solids, 3) the fluid exerted during the last step."""
+        self.parts.boundary.collect_reactions()
+        return self.parts.solids.force.to_numpy(), self.parts.solids.torque.to_numpy()
 
     # ------------------------------------------------------------------ state for export
     def pressure_for_export(self):

@@ -34,14 +34,16 @@ def column(tmp_path_factory):
     scene = load_scene(path)
     sim = Simulation(scene)
     tank = scene.solids[0].build_shape()
-    history = []
+    history, forces = [], []
     while sim.time < scene.simulation.end_time:
         sim.step()
+        forces.append(sim.solid_forces()[0][0])
         if sim.steps % 10 == 0:
             d = sim.particles.to_numpy(["x", "v", "rho"])
             history.append(dict(t=sim.time, max_speed=np.linalg.norm(d["v"], axis=1).max(),
                                 mean_speed=np.linalg.norm(d["v"], axis=1).mean(),
                                 max_density=d["rho"].max(), min_phi=tank.phi(d["x"]).min()))
+    sim.mean_tank_force = np.mean(forces[len(forces) // 2:], axis=0)      # second half of the run
     return scene, sim, history
 
 
@@ -54,6 +56,15 @@ def test_column_stays_at_rest(column):
     assert max(h["max_speed"] for h in history) < 0.25 * free_fall        # bounded: nothing falls or jets
     assert np.mean([h["mean_speed"] for h in history]) < 0.05 * free_fall
     assert sim.counters["pushed_out"] == 0
+
+
+def test_fluid_at_rest_pushes_its_weight_on_the_tank(column):
+    """Momentum balance: averaged over time, the walls carry the fluid's weight and no net side force."""
+    _, sim, _ = column
+    force = sim.mean_tank_force
+    weight = sim.particles.mass * sim.particles.num_active * 9.81
+    assert force[1] == pytest.approx(-weight, rel=0.05)
+    assert np.hypot(force[0], force[2]) < 0.02 * weight
 
 
 def test_mass_is_conserved(column):

@@ -6,8 +6,9 @@ After :meth:`BoundaryMethod.update`, for every fluid particle i:
   particles.grad_rho_b[i]  its gradient with respect to x_i [1/m]
   vb_dot_grad[i]           sum over solids of v_solid . grad rho_B,solid [1/s] (moving walls)
   closest[i], solid[i]     closest boundary point and the solid it belongs to (-1: none within h)
-The fluid solver adds to ``reaction[i]`` the force particle i exerts on the boundary;
-:meth:`collect_reactions` turns them into force and torque per solid (``solids.force/torque``).
+The fluid solver adds to ``reaction[i]`` the force particle i exerts on the boundary during the
+step (``update`` zeroes it); :meth:`collect_reactions` sums them into force and torque per solid
+(``solids.force/torque``) when someone needs them (export now, two-way coupling later).
 """
 import taichi as ti
 
@@ -61,7 +62,7 @@ class BoundaryMethod:
                     ti.atomic_add(self.pushed_out[None], 1)
 
     def collect_reactions(self) -> None:
-        """Sum reaction[i] into force and torque (about the solid's origin c) per solid, then zero them."""
+        """Force and torque (about the solid's origin c) the fluid exerted on each solid last step."""
         self.solids.clear_forces()
         if self.solids.num_solids:
             self._collect()
@@ -74,4 +75,3 @@ class BoundaryMethod:
                 f = self.reaction[i]
                 self.solids.force[o] += f
                 self.solids.torque[o] += (self.closest[i] - self.solids.translation[o]).cross(f)
-            self.reaction[i] = ti.Vector([0.0, 0.0, 0.0])

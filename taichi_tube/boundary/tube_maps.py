@@ -56,5 +56,6 @@ class TubeMapsBoundary(BoundaryMethod):
             self.vb_dot_grad[i] = vb_dot_grad
             self.solid[i] = owner
             self.closest[i] = closest_point
+            self.reaction[i] = ti.Vector([0.0, 0.0, 0.0]) * x[0]
             if owner >= 0:
                 ti.atomic_add(self.near_boundary[None], 1)

@@ -41,6 +41,10 @@ class DFSPH:
         self.stiffness_v = ti.field(real, n)     # K_v,i = kappa_v,i dt^2
         self.increment = ti.field(real, n)       # this iteration's K or K_v
         self.kappa = ti.field(real, n)           # the kappa being applied
+        # Per-pair kernel values, computed once per step (list slot k of particle i): every
+        # later pass of the step reads them instead of re-evaluating the kernel.
+        self.w = ti.field(real, (n, grid.max_neighbors))                   # W_ij
+        self.grad_w = ti.Vector.field(3, real, (n, grid.max_neighbors))   # V grad W_ij
         # Only the warm-start values outlive a step, so only they follow particle reordering.
         particles.register(self.stiffness, "stiffness")
         particles.register(self.stiffness_v, "stiffness_v")
@@ -50,48 +54,48 @@ class DFSPH:
 
     # ------------------------------------------------------------------ density and factor
     @ti.func
-    def _density_task(self, i, j, sums: ti.template()):
-        sums += cubic_w((self.p.x[i] - self.p.x[j]).norm(), self.h)
-
-    @ti.func
-    def _factor_task(self, i, j, sums: ti.template()):
-        g = self.p.volume * cubic_grad_w(self.p.x[i] - self.p.x[j], self.h)
-        sums[0] += g[0]
-        sums[1] += g[1]
-        sums[2] += g[2]
-        sums[3] += g.dot(g)
+    def _density_task(self, i, k, j, sums: ti.template()):
+        """One pass per step: W sum; W_ij and V grad W_ij cached per pair for every later pass."""
+        xij = self.p.x[i] - self.p.x[j]
+        w = cubic_w(xij.norm(), self.h)
+        self.w[i, k] = w
+        sums[0] += w
+        g = self.p.volume * cubic_grad_w(xij, self.h)
+        self.grad_w[i, k] = g
+        sums[1] += g[0]
+        sums[2] += g[1]
+        sums[3] += g[2]
+        sums[4] += g.dot(g)
 
     @ti.kernel
     def compute_density_and_factor(self):
-        """rho and the DFSPH factor alpha_i = 1 / (|d rho_hat/d x_i|^2 + sum_j |V grad W_ij|^2)."""
+        """rho, the DFSPH factor alpha_i = 1 / (|d rho_hat/d x_i|^2 + sum_j |V grad W_ij|^2), and
+        the per-pair W_ij and V grad W_ij (valid until the next neighbour build)."""
         for i in range(self.p.n[None]):
-            w_sum = cubic_w(0.0, self.h)
-            self.grid.for_all_neighbors(i, self._density_task, w_sum)
-            rho_hat = self.p.volume * w_sum + self.p.rho_b[i]
-            self.p.rho[i] = self.p.rho0 * rho_hat
-            sums = ti.Vector([0.0, 0.0, 0.0, 0.0])
-            self.grid.for_all_neighbors(i, self._factor_task, sums)
-            grad_i = ti.Vector([sums[0], sums[1], sums[2]]) + self.p.grad_rho_b[i]
-            denom = grad_i.dot(grad_i) + sums[3]
+            sums = ti.Vector([cubic_w(0.0, self.h), 0.0, 0.0, 0.0, 0.0])
+            self.grid.for_all_neighbor_slots(i, self._density_task, sums)
+            self.p.rho[i] = self.p.rho0 * (self.p.volume * sums[0] + self.p.rho_b[i])
+            grad_i = ti.Vector([sums[1], sums[2], sums[3]]) + self.p.grad_rho_b[i]
+            denom = grad_i.dot(grad_i) + sums[4]
             self.factor[i] = 0.0
             if denom > 1.0e-6 / (self.h * self.h):
                 self.factor[i] = 1.0 / denom
 
     # ------------------------------------------------------------------ shared pieces
     @ti.func
-    def _rate_task(self, i, j, rate: ti.template()):
-        rate += self.p.volume * (self.p.v[i] - self.p.v[j]).dot(cubic_grad_w(self.p.x[i] - self.p.x[j], self.h))
+    def _rate_task(self, i, k, j, rate: ti.template()):
+        rate += (self.p.v[i] - self.p.v[j]).dot(self.grad_w[i, k])
 
     @ti.func
     def _density_rate(self, i):
         """D rho_hat_i / Dt from the current velocities, boundary included."""
         rate = 0.0 * self.p.rho[i]
-        self.grid.for_all_neighbors(i, self._rate_task, rate)
+        self.grid.for_all_neighbor_slots(i, self._rate_task, rate)
         return rate + self.p.v[i].dot(self.p.grad_rho_b[i]) - self.boundary.vb_dot_grad[i]
 
     @ti.func
-    def _pressure_task(self, i, j, acc: ti.template()):
-        acc -= self.p.volume * (self.kappa[i] + self.kappa[j]) * cubic_grad_w(self.p.x[i] - self.p.x[j], self.h)
+    def _pressure_task(self, i, k, j, acc: ti.template()):
+        acc -= (self.kappa[i] + self.kappa[j]) * self.grad_w[i, k]
 
     @ti.kernel
     def _apply(self, source: ti.template(), scale: float, dt: float):
@@ -100,7 +104,7 @@ class DFSPH:
             self.kappa[i] = scale * source[i]
         for i in range(self.p.n[None]):
             acc = ti.Vector([0.0, 0.0, 0.0]) * self.p.rho[i]
-            self.grid.for_all_neighbors(i, self._pressure_task, acc)
+            self.grid.for_all_neighbor_slots(i, self._pressure_task, acc)
             boundary_acc = -self.kappa[i] * self.p.grad_rho_b[i]
             self.boundary.reaction[i] -= self.p.mass * boundary_acc
             self.p.v[i] += dt * (acc + boundary_acc)

@@ -161,6 +161,14 @@ class NeighborGrid:
         for k in range(self.num_neighbors[i]):
             task(i, self.neighbors[i, k], ret)
 
+    @ti.func
+    def for_all_neighbor_slots(self, i, task: ti.template(), ret: ti.template()):
+        """Like :meth:`for_all_neighbors` but calls ``task(i, k, j, ret)`` with the list slot k
+        (``neighbors[i, k] == j``), so a solver can cache a per-pair value in a field of shape
+        ``(n_max, max_neighbors)`` once per step and read it back in later passes."""
+        for k in range(self.num_neighbors[i]):
+            task(i, k, self.neighbors[i, k], ret)
+
     # ------------------------------------------------------------------ internals
     @ti.func
     def _cell_of(self, p):
