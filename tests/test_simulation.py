@@ -112,3 +112,25 @@ def test_cli_bad_scene_fails_clearly_and_writes_nothing(tmp_path, capsys):
     assert main(["run", str(scene), "--out", str(out), "--steps", "2", "--no-progress"]) == 2
     assert "simulation.particle_radius" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_interrupted_run_leaves_complete_frames(tmp_path, monkeypatch):
+    """Ctrl-C in the middle of a run: the frames written so far read back, the manifest says so."""
+    scene = tmp_path / "tiny.yaml"
+    scene.write_text(TANK_SCENE.replace("0.48, 0.42]", "0.24, 0.42]").replace("relax_steps: 300", "relax_steps: 0"))
+    real_step = Simulation.step
+
+    def step_then_interrupt(self):
+        if self.steps == 4:
+            raise KeyboardInterrupt
+        return real_step(self)
+
+    monkeypatch.setattr(Simulation, "step", step_then_interrupt)
+    out = tmp_path / "out"
+    assert main(["run", str(scene), "--out", str(out), "--no-progress", "--set", "output.fps=1000"]) == 130
+    frames = sorted(out.glob("fluid_*.vtu"))
+    assert len(frames) == 5                              # one before each of the 5 step calls
+    for frame in frames:
+        assert len(meshio.read(frame).points) > 0
+    assert json.loads((out / "manifest.json").read_text())["config"]["summary"]["status"] == "interrupted"
+    assert not list(out.glob(".*"))                      # no temp files left behind

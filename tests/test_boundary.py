@@ -1,0 +1,109 @@
+"""The boundary interface with Tube Maps on analytic solids: per-particle values against the numpy
+closed form, moving solids queried in their body frame, push-out, and box tanks as six faces."""
+import numpy as np
+import pytest
+import taichi as ti
+
+from taichi_tube import config
+from taichi_tube.boundary import tube
+from taichi_tube.boundary.tube_maps import TubeMapsBoundary
+from taichi_tube.geometry import shapes
+from taichi_tube.solids.animated import PrescribedMotion
+from taichi_tube.solids.solid_set import SolidSet, entries_of
+from taichi_tube.sph.particles import FluidParticles
+
+R = 0.0125
+H = 4 * R
+N = 200
+
+
+def solid(particle=(9.0, 9.0, 9.0), **kwargs):
+    scene = config.Scene.model_validate({"name": "t", "simulation": {"particle_radius": R, "end_time": 1.0},
+                                         "fluid": {"particles": [{"position": list(particle)}]}, "solids": [kwargs]})
+    return scene.solids[0]
+
+
+@pytest.fixture(scope="module")
+def moving_sphere():
+    """A sphere obstacle translating and a particle set around it, one boundary object."""
+    sphere = solid(name="ball", shape="sphere", center=[0.0, 0.0, 0.0], radius=0.2,
+                   motion={"type": "translate", "velocity": [0.5, 0.0, -0.25]})
+    particles = FluidParticles(N, R)
+    solids = SolidSet([sphere], H)
+    return particles, solids, TubeMapsBoundary(particles, solids, H, order=2, curvature_threshold=1.0)
+
+
+def test_moving_sphere_values_match_the_closed_form_in_the_body_frame(moving_sphere, rng):
+    particles, solids, boundary = moving_sphere
+    t = 0.3
+    center = np.array([0.5, 0.0, -0.25]) * t
+    directions = rng.normal(size=(N, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    d = rng.uniform(-0.3, 1.1, N) * H
+    particles.from_numpy(center + (0.2 + d)[:, None] * directions)
+    solids.advance(t)
+    boundary.update()
+    rho, slope = tube.rho_b_and_derivative(d, 1 / 0.2, 1 / 0.2 ** 2, H, curvature_threshold=1.0)
+    out = particles.to_numpy(["rho_b", "grad_rho_b"])
+    near = d < H
+    assert np.max(np.abs(out["rho_b"] - np.where(near, rho, 0.0))) < 1e-10
+    assert np.max(np.abs(out["grad_rho_b"] - np.where(near, slope, 0.0)[:, None] * directions)) < 1e-8
+    # v_b . grad rho_B: the wall velocity seen by every particle within h
+    vb = boundary.vb_dot_grad.to_numpy()[:N]
+    expected = (np.where(near, slope, 0.0)[:, None] * directions) @ np.array([0.5, 0.0, -0.25])
+    assert np.max(np.abs(vb - expected)) < 1e-8
+    assert (boundary.solid.to_numpy()[:N] == np.where(near, 0, -1)).all()
+
+
+def test_push_out_moves_particles_inside_a_solid_to_the_fluid_side(moving_sphere):
+    particles, solids, boundary = moving_sphere
+    solids.advance(0.0)
+    x = np.array([[0.05, 0.0, 0.0], [0.0, 0.19, 0.0], [0.0, 0.0, 0.5]])
+    particles.from_numpy(x, np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, -1.0, 0.0]]))
+    assert boundary.push_out() == 2
+    moved = particles.to_numpy(["x", "v"])
+    radius = np.linalg.norm(moved["x"], axis=1)
+    assert radius[:2] == pytest.approx(0.2 + 0.1 * R, rel=1e-9)
+    assert moved["x"][2] == pytest.approx(x[2])
+    # the velocity into the wall is removed: normal velocity now equals the wall's (0.5 m/s along x)
+    assert moved["v"][0] == pytest.approx([0.5, 0.0, 0.0], abs=1e-12)
+
+
+def test_rotation_pose_and_velocity():
+    motion = PrescribedMotion(config.Scene.model_validate({
+        "name": "t", "simulation": {"particle_radius": R, "end_time": 1.0},
+        "fluid": {"particles": [{"position": [9, 9, 9]}]},
+        "solids": [{"name": "paddle", "shape": "sphere", "center": [1, 0, 0], "radius": 0.1,
+                    "motion": {"type": "rotate", "axis": [0, 0, 1], "angular_velocity": np.pi / 2,
+                               "center": [0, 0, 0]}}]}).solids[0].motion)
+    R_, c = motion.pose(1.0)                      # quarter turn about z through the origin
+    assert R_ @ np.array([1.0, 0, 0]) + c == pytest.approx([0.0, 1.0, 0.0], abs=1e-12)
+    v, w = motion.velocity(1.0)
+    point = np.array([0.0, 1.0, 0.0])
+    assert v + np.cross(w, point - c) == pytest.approx([-np.pi / 2, 0.0, 0.0], abs=1e-12)
+
+
+def test_keyframe_velocity_matches_finite_differences():
+    motion = PrescribedMotion(config.KeyframeMotion.model_validate({
+        "type": "keyframes", "keys": [{"time": 0.0}, {"time": 1.0, "translation": [1, 0, 0],
+                                                        "rotation_deg": [0, 0, 90]}]}))
+    t, eps = 0.4, 1e-6
+    v, w = motion.velocity(t)
+    point = np.array([0.3, -0.2, 0.1])
+    (R0, c0), (R1, c1) = motion.pose(t - eps), motion.pose(t + eps)
+    R_, c = motion.pose(t)
+    body = R_.T @ (point - c)
+    fd = ((R1 @ body + c1) - (R0 @ body + c0)) / (2 * eps)
+    assert v + np.cross(w, point - c) == pytest.approx(fd, abs=1e-6)
+
+
+def test_box_container_is_six_inward_faces():
+    tank = solid(particle=(1.0, 0.5, 0.25), name="tank", shape="box", center=[1.0, 0.5, 0.25], half_extents=[1.0, 0.5, 0.25], container=True)
+    faces = entries_of(tank, H)
+    assert len(faces) == 6 and all(isinstance(f, shapes.Plane) for f in faces)
+    inside = np.array([[0.3, 0.2, 0.1], [1.9, 0.9, 0.2]])
+    box = tank.build_shape()
+    # every face is a wall with the fluid on the inside; the nearest one is the box's own SDF
+    assert np.min([f.phi(inside) for f in faces], axis=0) == pytest.approx(box.phi(inside))
+    obstacle = solid(name="crate", shape="box", center=[0, 0, 0], half_extents=[0.1, 0.1, 0.1])
+    assert len(entries_of(obstacle, H)) == 1
