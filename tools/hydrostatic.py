@@ -1,0 +1,70 @@
+"""Fluid at rest in a container: density error, particles lost through the wall, residual motion,
+and the density of particles at rest next to one, two or three walls (faces, edges, corners).
+
+    python tools/hydrostatic.py configs/hydrostatic_sphere.yaml [--set key=value ...] [--every 0.25]
+
+Every --every seconds it prints the maximum and mean density error (rho/rho0 - 1 over all particles),
+the deepest particle inside any solid (negative: inside), the speeds, and particles pushed out. At the
+end: particles classified by how many solid entries (a box tank's faces count separately) lie within
+0.6 h, with the mean and max density error of each class over the last half of the run.
+"""
+import argparse
+import pathlib
+import sys
+
+import numpy as np
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+
+from taichi_tube import load_scene, runtime  # noqa: E402
+
+CLASSES = {0: "interior", 1: "one wall", 2: "edge (2 walls)", 3: "corner (3 walls)"}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scene")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE")
+    ap.add_argument("--every", type=float, default=0.25, help="report interval in simulated seconds")
+    args = ap.parse_args(argv)
+    scene = load_scene(args.scene, args.set)
+    runtime.init(arch=scene.simulation.arch, precision=scene.simulation.precision)
+    from taichi_tube.sim import Simulation
+    from taichi_tube.solids.solid_set import entries_of
+
+    h, rho0 = scene.support_radius, scene.fluid.density0
+    entries = [e for s in scene.solids for e in entries_of(s, h)]
+    sim = Simulation(scene)
+    n0 = sim.particles.num_active
+    print(f"{scene.name}: {n0} particles, h = {h:g} m, {len(entries)} solid entries, "
+          f"{scene.simulation.relax_steps} settling steps before t = 0")
+    print(f"{'t (s)':>7}{'max err %':>11}{'mean err %':>12}{'min phi/h':>11}{'max |v|':>9}{'mean |v|':>10}{'pushed':>8}")
+    next_report, worst, deepest = 0.0, 0.0, np.inf
+    by_class = {k: [] for k in CLASSES}
+    while sim.time < scene.simulation.end_time - 1e-12:
+        sim.step()
+        d = sim.particles.to_numpy(["x", "v", "rho"])
+        phi = np.stack([e.phi(d["x"]) for e in entries]) if entries else np.full((1, len(d["x"])), np.inf)
+        err = d["rho"] / rho0 - 1.0
+        worst, deepest = max(worst, err.max()), min(deepest, phi.min())
+        if sim.time >= 0.5 * scene.simulation.end_time:
+            walls = np.minimum((phi < 0.6 * h).sum(axis=0), 3)
+            for k in CLASSES:
+                by_class[k].append(err[walls == k])
+        if sim.time >= next_report - 1e-12:
+            speed = np.linalg.norm(d["v"], axis=1)
+            print(f"{sim.time:7.2f}{100 * err.max():11.3f}{100 * err.mean():12.3f}{phi.min() / h:11.3f}"
+                  f"{speed.max():9.3f}{speed.mean():10.4f}{sim.counters['pushed_out']:8d}")
+            next_report += args.every
+    print(f"\nover {sim.time:.2f} s: max density error {100 * worst:.3f} %, deepest particle phi = {deepest / h:+.3f} h, "
+          f"{sim.counters['pushed_out']} pushed out, particles {sim.particles.num_active} of {n0}")
+    print(f"density error by neighbourhood, last half of the run:")
+    for k, name in CLASSES.items():
+        values = np.concatenate(by_class[k]) if by_class[k] else np.array([])
+        if values.size:
+            print(f"  {name:<18} samples {values.size:8d}  mean {100 * values.mean():+7.3f} %  max {100 * values.max():+7.3f} %")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
