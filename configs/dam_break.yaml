@@ -1,7 +1,7 @@
 # Dam break in a box tank: the README's main job.
 simulation:
-  particle_radius: 0.025
-  end_time: 1.0
+  particle_radius: 0.015
+  end_time: 2.0
   time_step: {initial: 0.001, max: 0.005, cfl: 0.4}
 fluid:
   blocks:
