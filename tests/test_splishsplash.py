@@ -83,6 +83,16 @@ def test_block_is_clipped_to_the_tank():
     assert block["start"] == [0, 0, 0.2] and block["end"] == [0.5, 1, 1]
 
 
+def test_sphere_obstacle_scene_runs():
+    center, radius = [0.5, 0.1, 0.2], 0.06      # clear of the block (x <= 0.40) and the walls
+    scene = _scene(3, sphere=(center, radius))
+    sphere = scene["RigidBodies"][1]
+    assert sphere["translation"] == center and sphere["scale"] == [radius] * 3 and not sphere["isWall"]
+    res = sps.run_scene(scene, 1)
+    assert res["n_fluid_particles"] == int(np.prod(sps.fluid_block_counts(*BLOCK, R)))
+    assert math.isfinite(res["ms_per_step"])
+
+
 @pytest.mark.parametrize("kw, word", [({"boundary_method": 5}, "boundary_method"),
                                       ({"time_step": 0.0}, "time_step"),
                                       ({"block_min": [2, 2, 2], "block_max": [3, 3, 3]}, "fluid block"),

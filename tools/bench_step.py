@@ -81,12 +81,12 @@ def bench_ours(radius, steps, repeats):
                 iterations=iters, iterations_v=iters_v)
 
 
-def bench_theirs(radius, steps, method, repeats):
+def bench_theirs(radius, steps, method, repeats, cache=None):
     scene = splishsplash.dam_break_scene(particle_radius=radius, tank_min=TANK[0], tank_max=TANK[1],
                                          block_min=BLOCK[0], block_max=BLOCK[1], boundary_method=method,
                                          time_step=DT, max_error=0.05, max_error_v=0.1, xsph=0.01)
-    with tempfile.TemporaryDirectory(prefix="bench_cache_") as cache:   # the map is built once, then loaded
-        runs = [splishsplash.run_scene(scene, steps, threads=2, cache_dir=cache) for _ in range(repeats)]
+    with tempfile.TemporaryDirectory(prefix="bench_cache_") as tmp:     # the map is built once, then loaded
+        runs = [splishsplash.run_scene(scene, steps, threads=2, cache_dir=cache or tmp) for _ in range(repeats)]
     best = min(runs, key=lambda r: r["ms_per_step"])
     best["init_s"]["boundary"] = runs[0]["init_s"]["boundary"]          # the run that built the map
     return dict(particles=best["n_fluid_particles"], ms_per_step=best["ms_per_step"],
@@ -101,6 +101,8 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--methods", type=int, nargs="*", default=[1, 3])
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--cache", help="folder for SPlisHSPlasH's map cache, kept between runs (the n = 50 density "
+                                    "map of this tank takes minutes to build); default: a temporary folder")
     args = ap.parse_args(argv)
 
     ours = bench_ours(args.radius, args.steps, args.repeats)
@@ -120,7 +122,7 @@ def main(argv=None):
     print(f"\nSPlisHSPlasH 2.19.0 (OMP_NUM_THREADS=2), same scene:")
     print(f"  {'method':<22}{'particles':>10}{'ms/step':>10}{'ours / theirs':>15}{'map build s':>13}{'iters':>7}")
     for method in args.methods:
-        theirs = bench_theirs(args.radius, args.steps, method, args.repeats)
+        theirs = bench_theirs(args.radius, args.steps, method, args.repeats, args.cache)
         it = theirs["iterations"]
         print(f"  {splishsplash.BOUNDARY_METHODS[method]:<22}{theirs['particles']:>10}{theirs['ms_per_step']:10.2f}"
               f"{ours['ms_per_step'] / theirs['ms_per_step']:15.2f}{theirs['init_boundary_s']:13.2f}"

@@ -208,9 +208,10 @@ def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 360
     density0, support_radius, time_step, sim_time; loop_s (wall time of the stepping loop only) and
     ms_per_step, step_ms_min, step_ms_median; init_s {"setup", "boundary", "total"} (boundary: map
     construction / boundary sampling, run by SPlisHSPlasH's deferred init); timers {phase: {calls,
-    total_ms}} accumulated during the loop, init_timers the same before it, logged_ms (one-off
-    "time <phase>: <ms>" lines such as "Density Map Construction", "Tube Map Construction"),
-    counters {name: mean per call} (e.g. "DFSPH - iterations"); effective: parameters read back.
+    total_ms}} accumulated during the loop, init_timers the same before it; logged_ms: one-off
+    "time <phase>: <ms>" log lines ("Density Map Construction", "Tube Map Construction", ...) summed
+    over the bodies; counters {name: mean per call} (e.g. "DFSPH - iterations"); effective: the
+    parameters read back from SPlisHSPlasH (proof that the scene keys took effect).
     positions=True adds x0, the fluid positions after initialisation (z-sort applied if enabled),
     and x, the positions after the last step, as (n, 3) arrays.
     cache_dir: None runs with --no-cache (every map is built); a folder becomes the scene's Cache/
@@ -299,7 +300,7 @@ def _worker(folder: pathlib.Path, steps: int, want_positions: bool, use_cache: b
         for line in log.read_text(errors="replace").splitlines():
             if "time " in line and line.rstrip().endswith(" ms"):
                 name, _, value = line.split("time ", 1)[1].rpartition(": ")
-                logged[name] = float(value[:-3])
+                logged[name] = logged.get(name, 0.0) + float(value[:-3])     # summed over bodies
     method = sim.getValueInt(sim.BOUNDARY_HANDLING_METHOD)
     n_boundary = 0
     if method == 0:
