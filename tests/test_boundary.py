@@ -107,3 +107,26 @@ def test_box_container_is_six_inward_faces():
     assert np.min([f.phi(inside) for f in faces], axis=0) == pytest.approx(box.phi(inside))
     obstacle = solid(name="crate", shape="box", center=[0, 0, 0], half_extents=[0.1, 0.1, 0.1])
     assert len(entries_of(obstacle, H)) == 1
+
+
+def test_box_tank_edges_subtract_the_concave_edge_correction():
+    """Near an edge of a box tank: both faces' plane values minus C(a, b) of the edge correction."""
+    from taichi_tube.boundary.edge_correction import edge_correction_np
+    tank = solid(particle=(0.5, 0.5, 0.5), name="tank", shape="box", center=[0.5, 0.5, 0.5],
+                 half_extents=[0.5, 0.5, 0.5], container=True)
+    particles = FluidParticles(4, R)
+    solids = SolidSet([tank], H)
+    boundary = TubeMapsBoundary(particles, solids, H)
+    a = np.array([0.25, 0.4, 0.6, 0.3]) * H                   # distance to the x = 0 face
+    b = np.array([0.25, 0.3, 0.2, 2.0]) * H                   # distance to the y = 0 face (last: no edge)
+    particles.from_numpy(np.stack([a, b, np.full(4, 0.5)], axis=1))
+    boundary.update()
+    c, dc_da, dc_db = edge_correction_np(a, b, H)
+    expected = tube.rho_b(a, 0, 0, H) + tube.rho_b(b, 0, 0, H) - c
+    out = particles.to_numpy(["rho_b", "grad_rho_b"])
+    assert out["rho_b"] == pytest.approx(expected, abs=1e-9)
+    slope_a = tube.rho_b_and_derivative(a, 0, 0, H)[1] - dc_da
+    slope_b = tube.rho_b_and_derivative(b, 0, 0, H)[1] - dc_db
+    assert out["grad_rho_b"][:, 0] == pytest.approx(slope_a, abs=1e-7)   # inward normal of x = 0 is +x
+    assert out["grad_rho_b"][:, 1] == pytest.approx(slope_b, abs=1e-7)
+    assert c[3] == 0.0 and solids.num_edges == 12

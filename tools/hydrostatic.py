@@ -6,7 +6,10 @@ and the density of particles at rest next to one, two or three walls (faces, edg
 Every --every seconds it prints the maximum and mean density error (rho/rho0 - 1 over all particles),
 the deepest particle inside any solid (negative: inside), the speeds, and particles pushed out. At the
 end: particles classified by how many solid entries (a box tank's faces count separately) lie within
-0.6 h, with the mean and max density error of each class over the last half of the run.
+0.6 h, with the mean and max density error of each class over the last half of the run. The solver
+holds its *computed* density near rho0 everywhere, so the boundary model's own error is measured
+too: for up to --sample particles of each class at the end, the model's rho_B against Monte Carlo
+integration of Eq. 8 with the exact SDF of the scene's solids (their union), --mc-samples each.
 """
 import argparse
 import pathlib
@@ -26,6 +29,8 @@ def main(argv=None):
     ap.add_argument("scene")
     ap.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE")
     ap.add_argument("--every", type=float, default=0.25, help="report interval in simulated seconds")
+    ap.add_argument("--sample", type=int, default=30, help="particles per class checked against Eq. 8")
+    ap.add_argument("--mc-samples", type=int, default=200_000)
     args = ap.parse_args(argv)
     scene = load_scene(args.scene, args.set)
     runtime.init(arch=scene.simulation.arch, precision=scene.simulation.precision)
@@ -63,7 +68,38 @@ def main(argv=None):
         values = np.concatenate(by_class[k]) if by_class[k] else np.array([])
         if values.size:
             print(f"  {name:<18} samples {values.size:8d}  mean {100 * values.mean():+7.3f} %  max {100 * values.max():+7.3f} %")
+    boundary_model_error(scene, sim, entries, args)
     return 0
+
+
+def boundary_model_error(scene, sim, entries, args):
+    """rho_B of the model at the final positions against Monte Carlo of Eq. 8 (rho0 = 1)."""
+    from taichi_tube.reference.ground_truth import rho_b_monte_carlo
+    if not scene.solids:
+        return
+    h = scene.support_radius
+    shapes = [s.build_shape(h) for s in scene.solids]
+
+    def union_phi(points):
+        return np.min([shape.phi(points) for shape in shapes], axis=0)
+
+    d = sim.particles.to_numpy(["x", "rho_b"])
+    phi = np.stack([e.phi(d["x"]) for e in entries])
+    walls = np.minimum((phi < 0.6 * h).sum(axis=0), 3)
+    rng = np.random.default_rng(0)
+    print(f"boundary model rho_B - Eq. 8 (Monte Carlo, {args.mc_samples} samples, rho0 = 1), final positions:")
+    for k, name in CLASSES.items():
+        idx = np.flatnonzero(walls == k)[: args.sample]
+        if k == 0 or idx.size == 0:
+            continue
+        errors, stderr = [], []
+        for i in idx:
+            truth, se = rho_b_monte_carlo(union_phi, d["x"][i], h, args.mc_samples, rng, factor=scene.boundary.factor)
+            errors.append(d["rho_b"][i] - truth)
+            stderr.append(se)
+        errors = np.array(errors)
+        print(f"  {name:<18} particles {idx.size:4d}  mean {errors.mean():+.4f}  max |err| {np.abs(errors).max():.4f}"
+              f"  (Monte Carlo s.e. ~{np.mean(stderr):.4f})")
 
 
 if __name__ == "__main__":

@@ -1,9 +1,11 @@
 """Tube Maps boundary handling on analytic solids: the closed form (boundary/tube.py) evaluated
-per fluid particle from the exact d, n, H, K of every solid entry within the support radius."""
+per fluid particle from the exact d, n, H, K of every solid entry within the support radius,
+minus the over-count of summed faces at concave edges (boundary/edge_correction.py)."""
 import taichi as ti
 
 from taichi_tube.boundary import tube
 from taichi_tube.boundary.base import BoundaryMethod
+from taichi_tube.boundary.edge_correction import EdgeCorrection
 
 
 @ti.data_oriented
@@ -12,7 +14,9 @@ class TubeMapsBoundary(BoundaryMethod):
 
     Sharp points (box edges and corners) and curvatures above the threshold use order 0
     (paper §6). The gradient is d rho_B / d d times the normal (H and K are taken as constant
-    along the normal, as in the paper).
+    along the normal, as in the paper). Where two summed faces meet at a concave edge (a box
+    tank), C(a, b) of the edge correction is subtracted, with its gradient; corners (three faces)
+    are left with the three edge corrections only.
     """
 
     name = "tube_maps"
@@ -21,6 +25,9 @@ class TubeMapsBoundary(BoundaryMethod):
         super().__init__(particles, solids, support_radius)
         self.order = order
         self.evaluate = tube.tube_func(order, float(factor), float(curvature_threshold))
+        self.has_edges = solids.num_edges > 0
+        self.edge_reach = self.h * (1.0 + 1.0 / float(factor))      # C = 0 beyond this distance
+        self.edges = EdgeCorrection(float(factor)) if self.has_edges else None
 
     def update(self) -> None:
         self.near_boundary[None] = 0
@@ -51,6 +58,16 @@ class TubeMapsBoundary(BoundaryMethod):
                         strongest = value
                         owner = self.solids.owner[s]
                         closest_point = closest
+            if ti.static(self.has_edges):
+                for e in range(self.solids.num_edges):
+                    pair = self.solids.edge_pairs[e]
+                    phi_a, n_a, _, _, _, _, vb_a = self.solids.query(pair[0], x)
+                    phi_b, n_b, _, _, _, _, vb_b = self.solids.query(pair[1], x)
+                    if phi_a < self.edge_reach and phi_b < self.edge_reach:
+                        c, dc_da, dc_db = self.edges.value_and_gradient(phi_a, phi_b, self.h)
+                        rho_b -= c
+                        grad -= dc_da * n_a + dc_db * n_b
+                        vb_dot_grad -= dc_da * vb_a.dot(n_a) + dc_db * vb_b.dot(n_b)
             self.p.rho_b[i] = rho_b
             self.p.grad_rho_b[i] = grad
             self.vb_dot_grad[i] = vb_dot_grad

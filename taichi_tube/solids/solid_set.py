@@ -16,12 +16,13 @@ from taichi_tube.solids.animated import PrescribedMotion
 def entries_of(solid_config, support_radius):
     """The analytic shapes that represent one configured solid.
 
-    A box *container* (the dam-break tank) is represented by its six faces as planes: each
-    face's half-space is exact, so near a concave edge both walls contribute, where the box SDF
-    would only see the nearest one (the closed form assumes a smooth surface, paper §6). The
-    only error is the quarter-space behind an edge, counted by both faces. A box obstacle keeps
-    its SDF; points whose closest point is on an edge or corner are flagged sharp and use the
-    planar order.
+    A box *container* (the dam-break tank) is represented by its six faces as planes (in the
+    order -x, +x, -y, +y, -z, +z): each face's half-space is exact, so near a concave edge both
+    walls contribute, where the box SDF would only see the nearest one (the closed form assumes
+    a smooth surface, paper §6). The sum over-counts what lies behind an edge; the boundary
+    method subtracts that per edge (:func:`concave_edges_of`, boundary/edge_correction.py).
+    A box obstacle keeps its SDF; points whose closest point is on an edge or corner are
+    flagged sharp and use the planar order.
     """
     shape = solid_config.build_shape(support_radius)
     if isinstance(shape, shapes.Box) and shape.container:
@@ -35,6 +36,14 @@ def entries_of(solid_config, support_radius):
     return [shape]
 
 
+def concave_edges_of(solid_config):
+    """Pairs (i, j) of entries_of(solid_config) that meet at a concave edge: for a box container
+    every two faces of different axes (12 edges); none otherwise."""
+    if solid_config.shape == "box" and solid_config.container:
+        return [(i, j) for i in range(6) for j in range(i + 1, 6) if i // 2 != j // 2]
+    return []
+
+
 @ti.data_oriented
 class SolidSet:
     """Solids as fields; ``advance(t)`` moves the prescribed ones."""
@@ -43,15 +52,19 @@ class SolidSet:
         self.configs = list(solid_configs)
         self.names = [c.name for c in self.configs]
         self.motions = [PrescribedMotion(c.motion) for c in self.configs]
-        entries, owners = [], []
+        entries, owners, edges = [], [], []
         for owner, config in enumerate(self.configs):
+            first = len(entries)
             for entry in entries_of(config, support_radius):
                 entries.append(entry)
                 owners.append(owner)
+            edges += [(first + i, first + j) for i, j in concave_edges_of(config)]
         self.entries = entries
         self.entry_owner = owners
         self.num_entries = len(entries)
         self.num_solids = len(self.configs)
+        self.num_edges = len(edges)
+        self.edge_pairs = ti.Vector.field(2, ti.i32, max(self.num_edges, 1))   # entry pairs at concave edges
         real = runtime.real()
         count, solids = max(self.num_entries, 1), max(self.num_solids, 1)
         self.kind = ti.field(ti.i32, count)
@@ -68,6 +81,8 @@ class SolidSet:
             self.kind.from_numpy(np.array([e.kind for e in entries], dtype=np.int32))
             self.params.from_numpy(np.stack([e.pack() for e in entries]).astype(dtype))
             self.owner.from_numpy(np.array(owners, dtype=np.int32))
+        if self.num_edges:
+            self.edge_pairs.from_numpy(np.array(edges, dtype=np.int32))
         self.moving = [m.moving for m in self.motions]
         self.advance(0.0, force=True)
 
