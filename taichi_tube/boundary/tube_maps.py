@@ -43,8 +43,11 @@ class TubeMapsBoundary(BoundaryMethod):
             strongest = 0.0 * x[0]
             owner = -1
             closest_point = x
+            near_faces = 0                       # entries within reach of an edge correction
             for s in range(self.solids.num_entries):
                 phi, normal, closest, H, K, sharp, vb = self.solids.query(s, x)
+                if phi < self.edge_reach:
+                    near_faces += 1
                 if phi < self.h:
                     if sharp:
                         H = 0.0 * H
@@ -59,7 +62,7 @@ class TubeMapsBoundary(BoundaryMethod):
                         owner = self.solids.owner[s]
                         closest_point = closest
             if ti.static(self.has_edges):
-                for e in range(self.solids.num_edges):
+                for e in range(self.solids.num_edges if near_faces >= 2 else 0):
                     pair = self.solids.edge_pairs[e]
                     phi_a, n_a, _, _, _, _, vb_a = self.solids.query(pair[0], x)
                     phi_b, n_b, _, _, _, _, vb_b = self.solids.query(pair[1], x)
