@@ -28,7 +28,7 @@ from typing import Annotated, Literal, Optional, Union
 import numpy as np
 import yaml
 from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, PrivateAttr,
-                      ValidationError, model_validator)
+                      ValidationError, ValidationInfo, field_validator, model_validator)
 from pydantic_core import PydanticCustomError
 
 # Particle volume V = factor (2r)^3, m = rho0 V. SPlisHSPlasH (FluidModel::initMasses) uses 0.8,
@@ -276,6 +276,10 @@ class _SolidBase(_Model):
         nearest the box ``near`` (used to derive the simulation domain)."""
         raise NotImplementedError
 
+    def in_solid(self, points: np.ndarray) -> np.ndarray:
+        """Bool per point (N, 3): in the solid's material, Phi < 0 (outside a container)."""
+        return self.build_shape().phi(points) < 0.0
+
 
 def _corners(lo, hi) -> np.ndarray:
     return np.array([[(lo, hi)[(k >> a) & 1][a] for a in range(3)] for k in range(8)], dtype=np.float64)
@@ -388,9 +392,185 @@ class BoxSolid(_SolidBase):
         return c - ext, c + ext
 
 
-# shape: mesh (file, scale, transform) joins this union as one more class when it is implemented.
-SolidConfig = Annotated[Union[PlaneSolid, SphereSolid, CylinderSolid, TorusSolid, CapsuleSolid, BoxSolid],
-                        Field(discriminator="shape")]
+def _scale3(value):
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return (value, value, value)
+    if isinstance(value, (list, tuple)) and len(value) == 3:
+        return value
+    raise PydanticCustomError("scale", "expected a number or a list of 3 numbers [sx, sy, sz]")
+
+
+def _count_pair(value):
+    if isinstance(value, int) and not isinstance(value, bool):
+        return (value, value)
+    if isinstance(value, (list, tuple)) and len(value) == 2:
+        return value
+    raise PydanticCustomError("count_pair", "expected a whole number or a list of 2 whole numbers")
+
+
+Scale = Annotated[Vec3, BeforeValidator(_scale3), AfterValidator(_positive_components)]
+Segments = Annotated[int, Field(ge=3)]
+SegmentPair = Annotated[tuple[Segments, Segments], BeforeValidator(_count_pair)]
+
+
+class _ProceduralBase(_Model):
+    """A ``taichi_tube.io.meshes.procedural_mesh`` shape, centred at the origin, axis along z;
+    the mesh solid's scale / rotation_deg / translation place it."""
+
+    def build(self):
+        from taichi_tube.io.meshes import procedural_mesh
+        return procedural_mesh(self.kind, **self.model_dump(exclude={"kind"}))
+
+
+class IcosphereMesh(_ProceduralBase):
+    kind: Literal["icosphere"]
+    radius: float = Field(gt=0)
+    subdivisions: int = Field(3, ge=0, le=7)          # 20 * 4^s faces
+
+
+class UVSphereMesh(_ProceduralBase):
+    kind: Literal["uv_sphere"]
+    radius: float = Field(gt=0)
+    count: SegmentPair = (32, 32)                     # latitude, longitude segments
+
+
+class CapsuleMesh(_ProceduralBase):
+    kind: Literal["capsule"]
+    radius: float = Field(gt=0)
+    height: float = Field(gt=0)                       # between the hemisphere centres
+    count: SegmentPair = (32, 32)
+
+
+class CylinderMesh(_ProceduralBase):
+    kind: Literal["cylinder"]
+    radius: float = Field(gt=0)
+    height: float = Field(gt=0)
+    sections: Segments = 32
+
+
+class TorusMesh(_ProceduralBase):
+    kind: Literal["torus"]
+    major_radius: float = Field(gt=0)
+    minor_radius: float = Field(gt=0)
+    sections: SegmentPair = (32, 32)                  # around the axis, around the tube
+
+    @model_validator(mode="after")
+    def _not_self_intersecting(self):
+        if self.minor_radius >= self.major_radius:
+            raise _problems(("minor_radius", f"must be < major_radius ({self.minor_radius} >= "
+                                             f"{self.major_radius}); a torus cannot self-intersect"))
+        return self
+
+
+class BoxMesh(_ProceduralBase):
+    kind: Literal["box"]
+    extents: Extents                                  # full side lengths
+
+
+ProceduralMesh = Annotated[Union[IcosphereMesh, UVSphereMesh, CapsuleMesh, CylinderMesh, TorusMesh, BoxMesh],
+                           Field(discriminator="kind")]
+
+
+class MeshGridConfig(_Model):
+    """The narrow-band grid a mesh's distance / curvature (and, for boundary_values: grid, the
+    Tube Map values) are sampled on; it covers |Phi| < h + margin.  None: the defaults of
+    solids/mesh_solid.py (spacing 0.5 h), which owns them."""
+    spacing: Optional[float] = Field(None, gt=0)
+    margin: Optional[float] = Field(None, ge=0)
+
+
+class _Loaded:
+    """Holds what a config loads from disk (a mesh); left out of the config's equality, since
+    pydantic compares private attributes and numpy arrays have no truth value."""
+    __slots__ = ("value",)
+
+    def __init__(self):
+        self.value = None
+
+    def __eq__(self, other):
+        return isinstance(other, _Loaded)
+
+
+class MeshSolid(_SolidBase):
+    """A triangle mesh: ``file`` (OBJ/STL/PLY; relative to the scene file's folder) or
+    ``procedural``, placed by x -> R(rotation_deg) (scale * x) + translation.  It must be
+    closed, manifold and outward-wound (``repair: true`` lets taichi_tube.io.meshes fix what it
+    can); it is loaded and checked when the scene validates.  No analytic shape: use
+    :meth:`load` for (vertices, faces)."""
+    shape: Literal["mesh"]
+    file: Optional[Path] = None
+    procedural: Optional[ProceduralMesh] = None
+    scale: Scale = (1.0, 1.0, 1.0)                    # a number or 3 factors, all > 0
+    rotation_deg: Optional[Vec3] = None               # Euler xyz, see rotation_matrix_xyz_deg
+    translation: Vec3 = ZERO3
+    repair: bool = False
+    grid: MeshGridConfig = MeshGridConfig()
+    # per_particle: the closed form per particle from interpolated d, n, H, K (paper, option (a));
+    # grid: Tube Map values cached at the grid nodes and interpolated (option (b)).
+    boundary_values: Literal["per_particle", "grid"] = "per_particle"
+    # true: distance corrected toward the smooth surface the mesh approximates; false: to the flat faces
+    smooth_distance: bool = True
+    cache: bool = True                                # static-mesh grids cached on disk (mesh hash, spacing, h)
+    _mesh: _Loaded = PrivateAttr(default_factory=_Loaded)
+
+    @field_validator("file")
+    @classmethod
+    def _resolve_file(cls, v: Optional[Path], info: ValidationInfo):
+        """Relative to the scene file's folder (load_scene passes it as context['scene_dir'];
+        without it, to the working directory)."""
+        if v is None:
+            return v
+        base = (info.context or {}).get("scene_dir")
+        path = (Path(base) / v.expanduser() if base is not None else v.expanduser()).resolve()
+        if not path.is_file():
+            raise _problems(("", f"mesh file not found: {path} (relative paths are resolved against the "
+                                 f"scene file's folder); check the path"))
+        return path
+
+    @model_validator(mode="after")
+    def _load_mesh(self):
+        from taichi_tube.io.meshes import MeshError
+        if (self.file is None) == (self.procedural is None):
+            raise _problems(("file" if self.file is None else "procedural",
+                             "give exactly one of file: path/to/mesh.obj and procedural: {kind: icosphere, "
+                             "radius: 0.5}" + (" (both are set)" if self.file is not None else "")))
+        try:
+            self.load()
+        except MeshError as e:
+            raise _problems(("file" if self.file is not None else "procedural", str(e)))
+        return self
+
+    def load(self) -> tuple[np.ndarray, np.ndarray]:
+        """The placed mesh: (vertices float64 (V, 3), faces int32 (F, 3)), read-only arrays,
+        loaded once per validated config (a model_copy(update=...) keeps it: validate anew)."""
+        if self._mesh.value is None:
+            from taichi_tube.io import meshes
+            if self.file is not None:
+                vertices, faces = meshes.load_mesh(self.file, self.scale, self.rotation_deg, self.translation,
+                                                   repair=self.repair)
+            else:
+                local, faces = self.procedural.build()
+                vertices = meshes.transform_vertices(local, self.scale, self.rotation_deg, self.translation)
+            vertices.setflags(write=False)
+            faces.setflags(write=False)
+            self._mesh.value = (vertices, faces)
+        return self._mesh.value
+
+    def build_shape(self, support_radius: float | None = None):
+        raise TypeError(f"solid {self.name!r} is a mesh and has no analytic shape; use its load() for "
+                        f"(vertices, faces)")
+
+    def bounds(self, near_lo, near_hi):
+        vertices, _ = self.load()
+        return vertices.min(axis=0), vertices.max(axis=0)
+
+    def in_solid(self, points):
+        from taichi_tube.io.meshes import contains
+        return contains(*self.load(), points) != self.container
+
+
+SolidConfig = Annotated[Union[PlaneSolid, SphereSolid, CylinderSolid, TorusSolid, CapsuleSolid, BoxSolid,
+                              MeshSolid], Field(discriminator="shape")]
 
 
 # ----------------------------------------------------------------------------- boundary, output
@@ -435,7 +615,7 @@ class Scene(_Model):
     # -- derived values ------------------------------------------------------
     @property
     def source(self) -> str:
-        """The YAML file this scene came from (mesh paths will be resolved against it)."""
+        """The YAML file this scene came from (mesh files are resolved against its folder)."""
         return self._source
 
     @property
@@ -570,8 +750,9 @@ class Scene(_Model):
                 for where, a, b in items if np.any(np.array(a) < lo) or np.any(np.array(b) > hi)]
 
     def _fluid_inside_solids(self) -> list[tuple[str, str]]:
-        """A block whose sampled lattice points all have Phi < 0 for one solid lies inside it
-        (for a container: outside it).  Sampling a few points per axis keeps this cheap."""
+        """A block whose sampled lattice points all lie in one solid's material (Phi < 0, see
+        in_solid) lies inside it (for a container: outside it).  Sampling a few points per axis
+        keeps this cheap."""
         if not self.solids:
             return []
         r, d = self.simulation.particle_radius, self.particle_diameter
@@ -583,12 +764,14 @@ class Scene(_Model):
             samples.append((f"fluid.blocks[{i}]", "block", grid))
         samples += [(f"fluid.particles[{i}]", "particle", np.array([p.position]))
                     for i, p in enumerate(self.fluid.particles)]
+        points = np.concatenate([pts for _, _, pts in samples])
+        ends = np.cumsum([len(pts) for _, _, pts in samples])
         out = []
         for j, solid in enumerate(self.solids):
-            shape = solid.build_shape()
+            covered = np.split(solid.in_solid(points), ends[:-1])
             where_solid = "outside container" if solid.container else "inside solid"
-            for where, what, pts in samples:
-                if np.all(shape.phi(pts) < 0.0):
+            for (where, what, _), inside in zip(samples, covered):
+                if np.all(inside):
                     extent = "entirely " if what == "block" else ""
                     out.append((where, f"the fluid {what} lies {extent}{where_solid} {solid.name!r} "
                                        f"(solids[{j}]); move the {what} or the solid"))
@@ -706,7 +889,8 @@ def load_scene(path, overrides: list[str] | None = None) -> Scene:
             raise ConfigError(src, [(f"override {item!r}", str(e))]) from None
     data.setdefault("name", path.stem)
     try:
-        scene = Scene.model_validate(data)
+        # mesh files are relative to the scene's folder (MeshSolid._resolve_file)
+        scene = Scene.model_validate(data, context={"scene_dir": path.absolute().parent})
     except ValidationError as e:
         raise ConfigError(src, _validation_problems(e, overridden)) from None
     scene._source = src
@@ -852,6 +1036,13 @@ def _describe_motion(motion) -> str:
     return f"keyframes ({len(motion.keys)} keys, {motion.keys[0].time}..{motion.keys[-1].time} s)"
 
 
+def _describe_shape(solid) -> str:
+    if solid.shape != "mesh":
+        return solid.shape
+    origin = str(solid.file) if solid.file is not None else f"procedural {solid.procedural.kind}"
+    return f"mesh {origin} ({len(solid.load()[1])} triangles)"
+
+
 def validate(path, overrides: list[str] | None = None) -> str:
     """Load the scene and return a human summary; raises :class:`ConfigError` like load_scene."""
     s = load_scene(path, overrides)
@@ -871,7 +1062,7 @@ def validate(path, overrides: list[str] | None = None) -> str:
     if s.fluid.particles:
         lines.append(f"  fluid.particles: {len(s.fluid.particles)} single particles")
     for s_ in s.solids:
-        lines.append(f"  solid {s_.name!r}: {s_.shape}{' (container)' if s_.container else ''}, "
+        lines.append(f"  solid {s_.name!r}: {_describe_shape(s_)}{' (container)' if s_.container else ''}, "
                      f"{_describe_motion(s_.motion)}")
     b = s.boundary
     lines.append(f"  boundary: {b.method}, order {b.order}, curvature threshold {b.curvature_threshold:g}, "

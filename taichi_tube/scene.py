@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from taichi_tube.boundary import tube
 from taichi_tube.boundary.tube_maps import TubeMapsBoundary
 from taichi_tube.config import PARTICLE_VOLUME_FACTOR
 from taichi_tube.sph.dfsph import DFSPH
@@ -37,7 +38,8 @@ def initial_particles(scene) -> tuple[np.ndarray, np.ndarray, int]:
     left out). Single particles are kept as given. The lattice next to a wall starts compressed
     (gamma extends the wall h/factor into the fluid): Simulation.relax settles it before t = 0."""
     d, r = scene.particle_diameter, scene.simulation.particle_radius
-    shapes_ = [solid.build_shape(scene.support_radius) for solid in scene.solids]
+    shapes_ = [solid.build_shape(scene.support_radius) for solid in scene.solids if solid.shape != "mesh"]
+    meshes = [solid for solid in scene.solids if solid.shape == "mesh"]
     gap = r
     xs, vs, left_out = [], [], 0
     for block, counts in zip(scene.fluid.blocks, scene.block_particle_counts()):
@@ -46,6 +48,8 @@ def initial_particles(scene) -> tuple[np.ndarray, np.ndarray, int]:
         keep = np.ones(len(grid), dtype=bool)
         for shape in shapes_:
             keep &= shape.phi(grid) >= gap
+        for mesh in meshes:                         # meshes: points inside the solid are left out
+            keep &= ~mesh.in_solid(grid)
         left_out += int(np.count_nonzero(~keep))
         grid = grid[keep]
         xs.append(grid)
@@ -68,12 +72,12 @@ def build(scene) -> Parts:
     particles.from_numpy(x, v)
     lo, hi = scene.domain_bounds()
     grid = NeighborGrid(lo, hi, h, len(x), max_neighbors=MAX_NEIGHBORS)
-    solids = SolidSet(scene.solids, h)
     b = scene.boundary
+    solids = SolidSet(scene.solids, h, evaluate=tube.tube_func(b.order, float(b.factor), float(b.curvature_threshold)))
     boundary = TubeMapsBoundary(particles, solids, h, order=b.order, curvature_threshold=b.curvature_threshold,
                                 factor=b.factor)
     solver = DFSPH(particles, grid, boundary, scene.simulation.solver)
-    skipped = []
+    skipped = list(solids.mesh_log)
     if left_out:
         skipped.append(f"fluid: {left_out} lattice points within one particle radius of a solid were not created")
     if solids.num_entries == 0:

@@ -45,7 +45,7 @@ def test_moving_sphere_values_match_the_closed_form_in_the_body_frame(moving_sph
     boundary.update()
     rho, slope = tube.rho_b_and_derivative(d, 1 / 0.2, 1 / 0.2 ** 2, H, curvature_threshold=1.0)
     out = particles.to_numpy(["rho_b", "grad_rho_b"])
-    near = d < H
+    near = d < 1.2 * H                                 # rho_B reaches h (1 + 1/factor)
     assert np.max(np.abs(out["rho_b"] - np.where(near, rho, 0.0))) < 1e-10
     assert np.max(np.abs(out["grad_rho_b"] - np.where(near, slope, 0.0)[:, None] * directions)) < 1e-8
     # v_b . grad rho_B: the wall velocity seen by every particle within h

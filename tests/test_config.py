@@ -338,7 +338,7 @@ def test_missing_tags_list_the_choices(tmp_path):
     text = edit(edit(DAM_BREAK, "motion: {type: rotate, ", "motion: {"), "{name: ball, shape: sphere,", "{name: ball,")
     err = config_error(write(tmp_path, text))
     assert dict(err.problems) == {
-        "solids[1].shape": "missing; choose one of plane, sphere, cylinder, torus, capsule, box",
+        "solids[1].shape": "missing; choose one of plane, sphere, cylinder, torus, capsule, box, mesh",
         "solids[2].motion.type": "missing; choose one of static, translate, rotate, keyframes"}
 
 
@@ -379,3 +379,142 @@ def test_duplicate_yaml_key(tmp_path):
 @pytest.mark.parametrize("text, fix", [("", "empty file"), ("- 1\n- 2\n", "a list")])
 def test_not_a_mapping(tmp_path, text, fix):
     assert fix in str(config_error(write(tmp_path, text)))
+
+
+# ----------------------------------------------------------------------------- mesh solids
+
+# A ball mesh under a block of fluid, in a procedural box tank; the ball's file is relative.
+MESH_SCENE = """
+simulation:
+  particle_radius: 0.02
+  end_time: 1.0
+fluid:
+  blocks:
+    - {min: [-0.2, 0.5, -0.2], max: [0.2, 0.8, 0.2]}
+solids:
+  - {name: ball, shape: mesh, file: ../meshes/ball.obj, translation: [0, 0.1, 0]}
+  - name: tank
+    shape: mesh
+    procedural: {kind: box, extents: [2.0, 2.0, 2.0]}
+    scale: [1.0, 1.5, 1.0]
+    rotation_deg: [0, 30, 0]
+    container: true
+"""
+
+
+def write_obj(path, vertices, faces):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in np.asarray(vertices).tolist())
+                    + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in np.asarray(faces).tolist()))
+    return path
+
+
+@pytest.fixture
+def mesh_scene(tmp_path, monkeypatch):
+    """scenes/mesh.yaml with meshes/ball.obj (an icosphere of radius 0.3) beside its folder; the
+    working directory is elsewhere, so only resolution against the scene's folder finds the ball."""
+    from taichi_tube.io.meshes import procedural_mesh
+    write_obj(tmp_path / "meshes" / "ball.obj", *procedural_mesh("icosphere", radius=0.3, subdivisions=2))
+    (tmp_path / "scenes").mkdir()
+    (tmp_path / "elsewhere").mkdir()
+    monkeypatch.chdir(tmp_path / "elsewhere")
+    return write(tmp_path / "scenes", MESH_SCENE, "mesh.yaml")
+
+
+def test_mesh_solid_defaults_and_relative_file(mesh_scene, tmp_path):
+    s = load_scene(mesh_scene)
+    ball, tank = s.solids
+    assert ball.file == (tmp_path / "meshes" / "ball.obj").resolve() and ball.procedural is None
+    assert (ball.scale, ball.rotation_deg, ball.repair, ball.container, ball.motion) == ((1.0,) * 3, None, False,
+                                                                                        False, None)
+    assert (ball.boundary_values, ball.smooth_distance, ball.cache) == ("per_particle", True, True)
+    assert (ball.grid.spacing, ball.grid.margin) == (None, None)
+    assert load_scene(mesh_scene, ["solids[0].grid={spacing: 0.01, margin: 0}"]).solids[0].grid.margin == 0.0
+    with pytest.raises(TypeError, match="use its load"):
+        ball.build_shape()
+    # the loaded ball is the file's icosphere moved by translation
+    v, f = ball.load()
+    assert v.dtype == np.float64 and f.dtype == np.int32 and not v.flags.writeable
+    np.testing.assert_allclose(np.linalg.norm(v - [0, 0.1, 0], axis=1), 0.3)
+    assert load_scene(mesh_scene) == s, "configs compare by their keys, not by the loaded arrays"
+    assert "mesh " + str(ball.file) in validate(mesh_scene) and f"({len(f)} triangles)" in validate(mesh_scene)
+
+
+def test_procedural_mesh_solid_is_placed_and_bounded(mesh_scene):
+    s = load_scene(mesh_scene)
+    tank = s.solids[1]
+    assert tank.procedural.kind == "box" and tank.procedural.extents == (2.0, 2.0, 2.0)
+    v, _ = tank.load()
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1.5, 1.5) for z in (-1, 1)])
+    expected = corners @ rotation_matrix_xyz_deg([0, 30, 0]).T         # scale, then rotate
+    assert sorted(map(tuple, np.round(v, 12))) == sorted(map(tuple, np.round(expected, 12)))
+    lo, hi = tank.bounds(None, None)
+    np.testing.assert_allclose(lo, expected.min(axis=0))
+    np.testing.assert_allclose(hi, expected.max(axis=0))
+    dlo, dhi = s.domain_bounds()
+    assert np.all(np.array(dlo) < lo) and np.all(np.array(dhi) > hi)
+
+
+def test_fluid_inside_a_mesh_solid(mesh_scene):
+    err = config_error(mesh_scene, ["fluid.blocks[0]={min: [-0.1, 0.0, -0.1], max: [0.1, 0.2, 0.1]}"])
+    assert err.problems[0][0] == "fluid.blocks[0]" and "inside solid 'ball' (solids[0])" in err.problems[0][1]
+    err = config_error(mesh_scene, ["fluid.blocks[0]={min: [1.5, 0, 0], max: [1.7, 0.2, 0.2]}"])
+    assert err.problems[0][0] == "fluid.blocks[0]" and "outside container 'tank' (solids[1])" in err.problems[0][1]
+
+
+def test_mesh_solid_round_trips_through_resolved_dict(mesh_scene):
+    s = load_scene(mesh_scene)
+    d = json.loads(json.dumps(s.resolved_dict(), allow_nan=False))
+    d.pop("derived"), d.pop("source")
+    assert d["solids"][0]["file"] == str(s.solids[0].file)
+    assert Scene.model_validate(d).model_dump() == s.model_dump()
+
+
+def test_missing_mesh_file(mesh_scene, tmp_path):
+    err = config_error(mesh_scene, ["solids[0].file=ball2.obj"])
+    assert err.problems[0][0] == "solids[0].file"
+    assert f"mesh file not found: {tmp_path / 'scenes' / 'ball2.obj'}" in err.problems[0][1]
+
+
+def test_broken_mesh_file_names_the_key_and_the_problem(mesh_scene, tmp_path):
+    from taichi_tube.io.meshes import procedural_mesh
+    v, f = procedural_mesh("icosphere", radius=0.3, subdivisions=2)
+    path = write_obj(tmp_path / "meshes" / "ball.obj", v, f[1:])          # one face missing
+    err = config_error(mesh_scene)
+    assert len(err.problems) == 1 and err.problems[0][0] == "solids[0].file"
+    assert str(path.resolve()) in err.problems[0][1] and "not watertight: 3 open" in err.problems[0][1]
+    assert load_scene(mesh_scene, ["solids[0].repair=true"]).solids[0].load()[1].shape == f.shape
+
+
+@pytest.mark.parametrize("override, where, fix", [
+    ("solids[0].procedural={kind: icosphere, radius: 0.3}", "solids[0].procedural", "exactly one of file"),
+    ("solids[1].procedural=null", "solids[1].file", "exactly one of file"),
+    ("solids[1].procedural.kind=cone", "solids[1].procedural.kind", "use one of icosphere, uv_sphere, capsule"),
+    ("solids[1].procedural.extents=[1, 0, 1]", "solids[1].procedural.extents", "> 0"),
+    ("solids[1].procedural={kind: torus, major_radius: 0.5, minor_radius: 0.6}", "solids[1].procedural.minor_radius",
+     "must be < major_radius"),
+    ("solids[1].procedural={kind: cylinder, radius: 1, height: 1, sections: 2}", "solids[1].procedural.sections",
+     "must be >= 3"),
+    ("solids[1].procedural={kind: uv_sphere, radius: 2, count: [8, 2]}", "solids[1].procedural.count[1]",
+     "must be >= 3"),
+    ("solids[1].procedural.radius=1", "solids[1].procedural.radius", "unknown key"),
+    ("solids[0].scale=[1, 2]", "solids[0].scale", "a number or a list of 3 numbers"),
+    ("solids[0].scale=-1", "solids[0].scale", "> 0"),
+    ("solids[0].grid.spacing=0", "solids[0].grid.spacing", "must be > 0"),
+    ("solids[0].grid.margn=0.1", "solids[0].grid.margn", "did you mean 'margin'"),
+    ("solids[0].boundary_values=nodes", "solids[0].boundary_values", "use one of per_particle, grid"),
+])
+def test_bad_mesh_solid_values(mesh_scene, override, where, fix):
+    err = config_error(mesh_scene, [override])
+    assert len(err.problems) == 1 and err.problems[0][0] == where and fix in err.problems[0][1], err.problems
+
+
+def test_procedural_mesh_kinds_parse(mesh_scene):
+    for spec in ["{kind: icosphere, radius: 0.3, subdivisions: 1}", "{kind: uv_sphere, radius: 0.3, count: 8}",
+                 "{kind: capsule, radius: 0.1, height: 0.3}", "{kind: cylinder, radius: 0.2, height: 0.2}",
+                 "{kind: torus, major_radius: 0.3, minor_radius: 0.05, sections: [16, 8]}"]:
+        s = load_scene(mesh_scene, ["solids[0].file=null", f"solids[0].procedural={spec}"])
+        v, f = s.solids[0].load()
+        assert len(f) > 0 and np.all(np.isfinite(v))
+    s = load_scene(mesh_scene, ["solids[0].file=null", "solids[0].procedural={kind: uv_sphere, radius: 0.3, count: 8}"])
+    assert s.solids[0].procedural.count == (8, 8)

@@ -201,7 +201,7 @@ def dam_break_scene(*, particle_radius, tank_min, tank_max, block_min, block_max
 # ----------------------------------------------------------------------------- running
 
 def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 3600.0,
-              positions: bool = False, cache_dir=None) -> dict:
+              positions: bool = False, cache_dir=None, boundary_density: bool = False) -> dict:
     """Run `scene` for exactly `steps` fixed time steps in a child process; return its numbers.
 
     Keys: n_fluid_particles, n_boundary_particles (Akinci only), particle_mass, particle_volume,
@@ -211,9 +211,14 @@ def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 360
     total_ms}} accumulated during the loop, init_timers the same before it; logged_ms: one-off
     "time <phase>: <ms>" log lines ("Density Map Construction", "Tube Map Construction", ...) summed
     over the bodies; counters {name: mean per call} (e.g. "DFSPH - iterations"); effective: the
-    parameters read back from SPlisHSPlasH (proof that the scene keys took effect).
+    parameters read back from SPlisHSPlasH (proof that the scene keys took effect); maps: per map
+    built, in log order, {"domain_min", "domain_max", "resolution" (cells per axis)} as logged
+    (what a scene without "mapResolution" really got).
     positions=True adds x0, the fluid positions after initialisation (z-sort applied if enabled),
     and x, the positions after the last step, as (n, 3) arrays.
+    boundary_density=True adds rho_b, an (n_bodies, n) array of each body's getBoundaryDensity(0, i)
+    (rho_B / rho0) after the last step, i.e. computed at the positions that step started from
+    (density-map methods 1 and 3 only; the child fails otherwise).
     cache_dir: None runs with --no-cache (every map is built); a folder becomes the scene's Cache/
     (a symlink), so a rerun of the same scene loads its maps / boundary samples from there instead.
     """
@@ -230,6 +235,8 @@ def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 360
         cmd = [sys.executable, str(pathlib.Path(__file__).resolve()), "_worker", str(folder), str(steps)]
         if positions:
             cmd.append("--positions")
+        if boundary_density:
+            cmd.append("--boundary-density")
         if cache_dir is not None:
             cache = pathlib.Path(cache_dir).resolve()
             if not cache.is_dir():
@@ -246,10 +253,12 @@ def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 360
         if positions:
             result["x0"] = np.load(folder / "x0.npy")
             result["x"] = np.load(folder / "x.npy")
+        if boundary_density:
+            result["rho_b"] = np.load(folder / "rho_b.npy")
     return result
 
 
-def _worker(folder: pathlib.Path, steps: int, want_positions: bool, use_cache: bool):
+def _worker(folder: pathlib.Path, steps: int, want_positions: bool, use_cache: bool, want_rho_b: bool = False):
     """Child process: init, deferred init (maps), then exactly `steps` timeStepNoGUI() calls."""
     import pysplishsplash as sph
 
@@ -278,6 +287,9 @@ def _worker(folder: pathlib.Path, steps: int, want_positions: bool, use_cache: b
     t2 = time.perf_counter()
     sim = sph.Simulation.getCurrent()
     fm = sim.getFluidModel(0)
+    method = sim.getValueInt(sim.BOUNDARY_HANDLING_METHOD)
+    if want_rho_b and method not in (1, 3):
+        raise ValueError(f"boundary_density needs a density-map method (1 or 3), the scene has {method}")
     if want_positions:
         np.save(folder / "x0.npy", fluid_positions(fm))
     before = timers()
@@ -290,22 +302,33 @@ def _worker(folder: pathlib.Path, steps: int, want_positions: bool, use_cache: b
     loop_s = time.perf_counter() - loop_start
     if want_positions:
         np.save(folder / "x.npy", fluid_positions(fm))
+    if want_rho_b:
+        np.save(folder / "rho_b.npy", np.array([[sim.getBoundaryModel(k).getBoundaryDensity(0, i)
+                                                  for i in range(fm.numActiveParticles())]
+                                                 for k in range(sim.numberOfBoundaryModels())], dtype=float))
 
     after = timers()
     loop_timers = {k: {"calls": v["calls"] - before.get(k, {"calls": 0})["calls"],
                        "total_ms": v["total_ms"] - before.get(k, {"total_ms": 0.0})["total_ms"]}
                    for k, v in after.items()}
-    logged = {}
+    logged, maps = {}, []
     for log in (folder / "output" / "log").glob("*"):
         for line in log.read_text(errors="replace").splitlines():
             if "time " in line and line.rstrip().endswith(" ms"):
                 name, _, value = line.split("time ", 1)[1].rpartition(": ")
                 logged[name] = logged.get(name, 0.0) + float(value[:-3])     # summed over bodies
-    method = sim.getValueInt(sim.BOUNDARY_HANDLING_METHOD)
+            for key, tag in (("domain_min", "Domain - min: "), ("domain_max", "Domain - max: "),
+                             ("resolution", "Set SDF resolution: ")):
+                if tag in line:       # logged in this order for every map built (SimulatorBase.cpp)
+                    if key == "domain_min":
+                        maps.append({})
+                    values = line.split(tag, 1)[1].split(",")
+                    maps[-1][key] = [int(v) if key == "resolution" else float(v) for v in values]
     n_boundary = 0
     if method == 0:
         n_boundary = sum(sim.getBoundaryModel(k).numberOfParticles() for k in range(sim.numberOfBoundaryModels()))
     ts, xsph = sim.getTimeStep(), fm.getXSPH()
+    dfsph = sim.getValueInt(sim.SIMULATION_METHOD) == DFSPH       # its tolerances exist only then
     result = {
         "n_fluid_particles": int(fm.numActiveParticles()), "n_boundary_particles": int(n_boundary),
         "particle_mass": float(fm.getMass(0)), "particle_volume": float(fm.getVolume(0)),
@@ -316,14 +339,14 @@ def _worker(folder: pathlib.Path, steps: int, want_positions: bool, use_cache: b
         "step_ms_min": 1e3 * min(step_s), "step_ms_median": 1e3 * float(np.median(step_s)),
         "init_s": {"setup": t1 - t0, "boundary": t2 - t1, "total": t2 - t0},
         "timers": {k: v for k, v in loop_timers.items() if v["calls"] > 0},
-        "init_timers": before, "logged_ms": logged,
+        "init_timers": before, "logged_ms": logged, "maps": maps,
         "counters": {name: c.sum / c.numberOfCalls for name, c in C.m_averageCounts.items() if c.numberOfCalls},
         "effective": {
             "boundaryHandlingMethod": method, "simulationMethod": sim.getValueInt(sim.SIMULATION_METHOD),
             "kernel": sim.getValueInt(sim.KERNEL_METHOD), "cflMethod": sim.getValueInt(sim.CFL_METHOD),
             "enableZSort": bool(sim.getValueBool(sim.ENABLE_Z_SORT)),
-            "maxError": ts.getValueFloat(sph.TimeStepDFSPH.MAX_ERROR),
-            "maxErrorV": ts.getValueFloat(sph.TimeStepDFSPH.MAX_ERROR_V),
+            "maxError": ts.getValueFloat(sph.TimeStepDFSPH.MAX_ERROR) if dfsph else None,
+            "maxErrorV": ts.getValueFloat(sph.TimeStepDFSPH.MAX_ERROR_V) if dfsph else None,
             "xsph": xsph.getValueFloat(sph.XSPH.FLUID_COEFFICIENT),
             "xsphBoundary": xsph.getValueFloat(sph.XSPH.BOUNDARY_COEFFICIENT),
             "viscosityMethod": fm.getValueInt(fm.VISCOSITY_METHOD),
@@ -357,7 +380,8 @@ def main(argv=None):
     if argv is None:
         argv = sys.argv[1:]
     if argv and argv[0] == "_worker":
-        _worker(pathlib.Path(argv[1]), int(argv[2]), "--positions" in argv[3:], "--cache" in argv[3:])
+        _worker(pathlib.Path(argv[1]), int(argv[2]), "--positions" in argv[3:], "--cache" in argv[3:],
+                "--boundary-density" in argv[3:])
         return
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)

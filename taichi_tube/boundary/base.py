@@ -54,7 +54,7 @@ class BoundaryMethod:
         for i in range(self.p.n[None]):
             for s in range(self.solids.num_entries):
                 phi, normal, closest, H, K, sharp, vb = self.solids.query(s, self.p.x[i])
-                if phi < 0.0:
+                if phi < 0.0 and normal.norm_sqr() > 0.0:     # (a mesh gives no normal beyond its band)
                     self.p.x[i] += (depth - phi) * normal
                     into_wall = (self.p.v[i] - vb).dot(normal)
                     if into_wall < 0.0:

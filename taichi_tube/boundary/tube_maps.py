@@ -26,7 +26,9 @@ class TubeMapsBoundary(BoundaryMethod):
         self.order = order
         self.evaluate = tube.tube_func(order, float(factor), float(curvature_threshold))
         self.has_edges = solids.num_edges > 0
-        self.edge_reach = self.h * (1.0 + 1.0 / float(factor))      # C = 0 beyond this distance
+        # rho_B and the edge correction C vanish beyond h (1 + 1/factor): the kernel ball then
+        # misses the wall's gamma ramp, which reaches h / factor into the fluid.
+        self.reach = self.h * (1.0 + 1.0 / float(factor))
         self.edges = EdgeCorrection(float(factor)) if self.has_edges else None
 
     def update(self) -> None:
@@ -46,14 +48,18 @@ class TubeMapsBoundary(BoundaryMethod):
             near_faces = 0                       # entries within reach of an edge correction
             for s in range(self.solids.num_entries):
                 phi, normal, closest, H, K, sharp, vb = self.solids.query(s, x)
-                if phi < self.edge_reach:
+                if phi < self.reach:
                     near_faces += 1
-                if phi < self.h:
+                if phi < self.reach:
                     if sharp:
                         H = 0.0 * H
                         K = 0.0 * K
                     value, slope = self.evaluate(phi, H, K, self.h)
                     g = slope * normal
+                    if ti.static(self.solids.has_grid_values):       # Tube Map values cached on a grid
+                        found, cached, cached_grad = self.solids.cached_value(s, x)
+                        if found:
+                            value, g = cached, cached_grad
                     rho_b += value
                     grad += g
                     vb_dot_grad += vb.dot(g)
@@ -66,7 +72,7 @@ class TubeMapsBoundary(BoundaryMethod):
                     pair = self.solids.edge_pairs[e]
                     phi_a, n_a, _, _, _, _, vb_a = self.solids.query(pair[0], x)
                     phi_b, n_b, _, _, _, _, vb_b = self.solids.query(pair[1], x)
-                    if phi_a < self.edge_reach and phi_b < self.edge_reach:
+                    if phi_a < self.reach and phi_b < self.reach:
                         c, dc_da, dc_db = self.edges.value_and_gradient(phi_a, phi_b, self.h)
                         rho_b -= c
                         grad -= dc_da * n_a + dc_db * n_b

@@ -1,9 +1,10 @@
 """All solids of a scene as Taichi fields: shape, pose, velocity, and the force the fluid exerts.
 
 Each configured solid becomes one or more *entries* (analytic shapes in the solid's body frame);
-a box container becomes its six faces as planes (see :func:`entries_of`). Queries transform the
-point into the body frame, so a rigidly moving solid is never rebuilt, only its pose is updated.
-Forces and torques are accumulated per configured solid (its *owner* index).
+a box container becomes its six faces as planes (see :func:`entries_of`); a mesh solid is one entry
+backed by a :class:`~taichi_tube.solids.mesh_solid.MeshSolid` (SDF + curvature grid). Queries
+transform the point into the body frame, so a rigidly moving solid is never rebuilt, only its pose
+is updated. Forces and torques are accumulated per configured solid (its *owner* index).
 """
 import numpy as np
 import taichi as ti
@@ -11,6 +12,9 @@ import taichi as ti
 from taichi_tube import runtime
 from taichi_tube.geometry import shapes
 from taichi_tube.solids.animated import PrescribedMotion
+from taichi_tube.solids.mesh_solid import MeshSolid
+
+KIND_MESH = -1          # an entry answered by a MeshSolid, not by shapes.shape_query
 
 
 def entries_of(solid_config, support_radius):
@@ -24,6 +28,8 @@ def entries_of(solid_config, support_radius):
     A box obstacle keeps its SDF; points whose closest point is on an edge or corner are
     flagged sharp and use the planar order.
     """
+    if solid_config.shape == "mesh":
+        return []                                         # meshes are entries of their own, see SolidSet
     shape = solid_config.build_shape(support_radius)
     if isinstance(shape, shapes.Box) and shape.container:
         faces = []
@@ -46,15 +52,24 @@ def concave_edges_of(solid_config):
 
 @ti.data_oriented
 class SolidSet:
-    """Solids as fields; ``advance(t)`` moves the prescribed ones."""
+    """Solids as fields; ``advance(t)`` moves the prescribed ones.
 
-    def __init__(self, solid_configs, support_radius):
+    ``evaluate`` is the Tube Maps function (boundary/tube.py: tube_func); mesh solids with
+    ``boundary_values: grid`` use it to cache values at their grid nodes."""
+
+    def __init__(self, solid_configs, support_radius, evaluate=None, mesh_cache_dir=None):
         self.configs = list(solid_configs)
         self.names = [c.name for c in self.configs]
         self.motions = [PrescribedMotion(c.motion) for c in self.configs]
         entries, owners, edges = [], [], []
+        self.meshes, self.mesh_entry, self.mesh_log = [], [], []
         for owner, config in enumerate(self.configs):
             first = len(entries)
+            if config.shape == "mesh":
+                self.mesh_entry.append(len(entries))
+                self.meshes.append(self._build_mesh(config, support_radius, evaluate, mesh_cache_dir))
+                entries.append(None)
+                owners.append(owner)
             for entry in entries_of(config, support_radius):
                 entries.append(entry)
                 owners.append(owner)
@@ -78,17 +93,34 @@ class SolidSet:
         self.torque = ti.Vector.field(3, real, solids)            # about the solid's c [N m]
         dtype = runtime.np_real()
         if self.num_entries:
-            self.kind.from_numpy(np.array([e.kind for e in entries], dtype=np.int32))
-            self.params.from_numpy(np.stack([e.pack() for e in entries]).astype(dtype))
+            self.kind.from_numpy(np.array([KIND_MESH if e is None else e.kind for e in entries], dtype=np.int32))
+            self.params.from_numpy(np.stack([np.zeros(shapes.PARAM_SIZE) if e is None else e.pack()
+                                             for e in entries]).astype(dtype))
             self.owner.from_numpy(np.array(owners, dtype=np.int32))
         if self.num_edges:
             self.edge_pairs.from_numpy(np.array(edges, dtype=np.int32))
         self.moving = [m.moving for m in self.motions]
         self.advance(0.0, force=True)
 
+    def _build_mesh(self, config, support_radius, evaluate, cache_dir):
+        vertices, faces = config.load()
+        mesh = MeshSolid(vertices, faces, support_radius, spacing=config.grid.spacing, margin=config.grid.margin,
+                         container=config.container, smooth_distance=config.smooth_distance,
+                         boundary_values=config.boundary_values, evaluate=evaluate)
+        # No deformers yet: every mesh is rigid in its body frame, so its grid is built once.
+        cached = mesh.load_or_refresh(cache_dir) if config.cache else (mesh.refresh() or False)
+        self.mesh_log.append(f"mesh '{config.name}': {len(faces)} triangles, grid {mesh.sdf.shape} at spacing "
+                             f"{mesh.spacing:.4g} m, {'loaded from the disk cache' if cached else 'built'} once "
+                             f"(rigid in its body frame: never rebuilt)")
+        return mesh
+
     @property
     def any_moving(self) -> bool:
         return any(self.moving)
+
+    @property
+    def has_grid_values(self) -> bool:
+        return any(m.grid_values for m in self.meshes)
 
     def advance(self, t: float, force: bool = False) -> None:
         """Set the poses and velocities of the moving solids at time t (a few floats each)."""
@@ -110,16 +142,37 @@ class SolidSet:
         o = self.owner[s]
         R = self.rotation[o]
         c = self.translation[o]
-        phi, n_b, closest_b, H, K, sharp = shapes.shape_query(self.kind[s], self.params[s], R.transpose() @ (x - c))
+        x_b = R.transpose() @ (x - c)
+        phi, n_b, closest_b, H, K, sharp = shapes.shape_query(self.kind[s], self.params[s], x_b)
+        for m in ti.static(range(len(self.meshes))):
+            if s == self.mesh_entry[m]:
+                phi, n_b, closest_b, H, K, sharp = self.meshes[m].query(x_b)
         closest = R @ closest_b + c
         velocity = self.linear_velocity[o] + self.angular_velocity[o].cross(closest - c)
         return phi, R @ n_b, closest, H, K, sharp, velocity
+
+    @ti.func
+    def cached_value(self, s, x):
+        """(found, rho_B, grad rho_B) for a mesh entry with boundary_values: grid, else found = 0."""
+        o = self.owner[s]
+        R = self.rotation[o]
+        x_b = R.transpose() @ (x - self.translation[o])
+        found = 0
+        rho = 0.0 * x[0]
+        grad = 0.0 * x
+        for m in ti.static(range(len(self.meshes))):
+            if ti.static(self.meshes[m].grid_values):
+                if s == self.mesh_entry[m]:
+                    found = 1
+                    rho, grad_b = self.meshes[m].cached_value(x_b)
+                    grad = R @ grad_b
+        return found, rho, grad
 
     def surface_meshes(self, t: float, extent: float):
         """(name, vertices, faces) of every solid in its pose at time t, for export."""
         meshes = []
         for k, config in enumerate(self.configs):
-            vertices, faces = config.build_shape().surface_mesh(extent)
+            vertices, faces = config.load() if config.shape == "mesh" else config.build_shape().surface_mesh(extent)
             R, c = self.pose(k, t)
             meshes.append((config.name, vertices @ R.T + c, faces))
         return meshes

@@ -1,0 +1,299 @@
+"""MeshSDFGrid against brute force: the exact point-to-mesh distance by plane projection and
+edge segments over all triangles (independent of Ericson's region tests), the sign from the
+generalised winding number (Van Oosterom & Strackee solid angles), on an icosphere, a rotated
+box (sharp edges and corners) and a torus; then the same object after the vertices move."""
+import numpy as np
+import pytest
+import taichi as ti
+import trimesh
+
+from taichi_tube.geometry.mesh_sdf import BAND, FAR_INSIDE, FAR_OUTSIDE, MeshSDFGrid
+
+
+# ----------------------------------------------------------------------------- references
+
+def brute_closest(points, tris, chunk=64):
+    """Distance from each point to the triangles ``tris`` (F, 3, 3), and the closest point."""
+    a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    dists, closest = [], []
+    for x in np.array_split(points, max(1, len(points) // chunk)):
+        s = np.einsum("pfd,fd->pf", x[:, None] - a[None], n)
+        proj = x[:, None] - s[..., None] * n[None]
+        inside = np.ones(s.shape, dtype=bool)
+        for p0, p1 in ((a, b), (b, c), (c, a)):
+            inside &= np.einsum("pfd,fd->pf", np.cross(p1 - p0, proj - p0[None]), n) >= 0
+        best_d = np.where(inside, np.abs(s), np.inf)
+        best_c = proj
+        for p0, p1 in ((a, b), (b, c), (c, a)):
+            e = p1 - p0
+            t = np.clip(np.einsum("pfd,fd->pf", x[:, None] - p0[None], e) / np.sum(e * e, axis=1), 0.0, 1.0)
+            q = p0[None] + t[..., None] * e[None]
+            d = np.linalg.norm(x[:, None] - q, axis=2)
+            better = d < best_d
+            best_d = np.where(better, d, best_d)
+            best_c = np.where(better[..., None], q, best_c)
+        k = np.argmin(best_d, axis=1)
+        rows = np.arange(len(x))
+        dists.append(best_d[rows, k])
+        closest.append(best_c[rows, k])
+    return np.concatenate(dists), np.concatenate(closest)
+
+
+def winding_number(points, tris, chunk=64):
+    """Generalised winding number: 1 inside a closed outward mesh, 0 outside."""
+    out = []
+    for x in np.array_split(points, max(1, len(points) // chunk)):
+        a, b, c = (tris[None, :, k] - x[:, None] for k in range(3))
+        la, lb, lc = (np.linalg.norm(v, axis=2) for v in (a, b, c))
+        det = np.einsum("pfd,pfd->pf", a, np.cross(b, c))
+        dot = lambda u, v: np.einsum("pfd,pfd->pf", u, v)  # noqa: E731
+        denom = la * lb * lc + dot(a, b) * lc + dot(b, c) * la + dot(c, a) * lb
+        out.append(np.sum(2.0 * np.arctan2(det, denom), axis=1) / (4.0 * np.pi))
+    return np.concatenate(out)
+
+
+def rotation(axis, angle):
+    k = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
+    cross = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(angle) * cross + (1 - np.cos(angle)) * cross @ cross
+
+
+@ti.kernel
+def _closest_feature(grid: ti.template(), x: ti.types.ndarray(), phi: ti.types.ndarray(),
+                     normal: ti.types.ndarray(), closest: ti.types.ndarray(), tri: ti.types.ndarray(),
+                     bary: ti.types.ndarray()):
+    for i in range(x.shape[0]):
+        f, n, c, t, b = grid.closest_feature(ti.Vector([x[i, 0], x[i, 1], x[i, 2]]))
+        phi[i] = f
+        tri[i] = t
+        for d in ti.static(range(3)):
+            normal[i, d], closest[i, d], bary[i, d] = n[d], c[d], b[d]
+
+
+@ti.kernel
+def _sample(grid: ti.template(), x: ti.types.ndarray(), phi: ti.types.ndarray(),
+            normal: ti.types.ndarray(), in_band: ti.types.ndarray()):
+    for i in range(x.shape[0]):
+        f, n, inb = grid.sample(ti.Vector([x[i, 0], x[i, 1], x[i, 2]]))
+        phi[i] = f
+        in_band[i] = inb
+        for d in ti.static(range(3)):
+            normal[i, d] = n[d]
+
+
+def closest_feature(grid, x):
+    out = dict(phi=np.zeros(len(x)), normal=np.zeros((len(x), 3)), closest=np.zeros((len(x), 3)),
+               tri=np.zeros(len(x), dtype=np.int32), bary=np.zeros((len(x), 3)))
+    _closest_feature(grid, x, out["phi"], out["normal"], out["closest"], out["tri"], out["bary"])
+    return out
+
+
+def sample(grid, x):
+    phi, normal, in_band = np.zeros(len(x)), np.zeros((len(x), 3)), np.zeros(len(x), dtype=np.int32)
+    _sample(grid, x, phi, normal, in_band)
+    return phi, normal, in_band
+
+
+def nodes(grid):
+    axes = [grid.lower[d] + grid.spacing * np.arange(grid.shape[d]) for d in range(3)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def node_fields(grid):
+    return dict(phi=grid.phi.to_numpy().ravel(), state=grid.state.to_numpy().ravel(),
+                tri=grid.tri.to_numpy().ravel(), closest=grid.closest.to_numpy().reshape(-1, 3),
+                bary=grid.bary.to_numpy().reshape(-1, 3), normal=grid.normal.to_numpy().reshape(-1, 3))
+
+
+# ----------------------------------------------------------------------------- meshes
+
+def sphere_mesh():
+    m = trimesh.creation.icosphere(subdivisions=3, radius=1.0)     # 1280 faces
+    return m.vertices + np.array([0.01, -0.02, 0.03]), m.faces
+
+
+def box_mesh():
+    m = trimesh.creation.box(extents=(0.8, 0.6, 0.5))               # 12 faces, sharp edges
+    return m.vertices @ rotation([1.0, 2.0, -0.5], 0.7).T + np.array([0.02, 0.0, -0.01]), m.faces
+
+
+def torus_mesh():
+    m = trimesh.creation.torus(0.5, 0.2, major_sections=24, minor_sections=12)   # 576 faces
+    return m.vertices @ rotation([0.3, 1.0, 0.2], 0.5).T, m.faces
+
+
+MESHES = {"sphere": (sphere_mesh, 0.06, 0.15), "box": (box_mesh, 0.04, 0.08), "torus": (torus_mesh, 0.04, 0.1)}
+
+
+@pytest.fixture(scope="module")
+def grids():
+    out = {}
+    for name, (make, spacing, band) in MESHES.items():
+        v, f = make()
+        out[name] = (MeshSDFGrid.around(v, f, spacing, band, padding=band + 3 * spacing), v, f)
+    return out
+
+
+def check_nodes(grid, v, f, rng, count):
+    """Band nodes: phi = +-exact distance, closest point, barycentrics; a sample of all nodes:
+    state and sign against brute force and the winding number."""
+    tris = v[f]
+    x, nf = nodes(grid), node_fields(grid)
+    band = np.flatnonzero(nf["state"] == BAND)
+    pick = rng.choice(band, size=min(count, band.size), replace=False)
+    dist, _ = brute_closest(x[pick], tris)
+    inside = winding_number(x[pick], tris) > 0.5
+    np.testing.assert_allclose(np.abs(nf["phi"][pick]), dist, rtol=0, atol=1e-10)
+    np.testing.assert_array_equal(nf["phi"][pick] < 0, inside & (dist > 1e-12))
+    # the closest point (not unique at ties) lies at the exact distance, on the triangle named
+    np.testing.assert_allclose(np.linalg.norm(x[pick] - nf["closest"][pick], axis=1), dist, rtol=0, atol=1e-10)
+    on_tri = np.einsum("pk,pkd->pd", nf["bary"][pick], tris[nf["tri"][pick]])
+    np.testing.assert_allclose(on_tri, nf["closest"][pick], rtol=0, atol=1e-12)
+    assert np.all(nf["bary"][pick] >= -1e-12) and np.allclose(nf["bary"][pick].sum(axis=1), 1.0)
+    np.testing.assert_allclose(np.linalg.norm(nf["normal"][pick], axis=1), 1.0, atol=1e-12)
+
+    anywhere = rng.choice(x.shape[0], size=count, replace=False)
+    dist, _ = brute_closest(x[anywhere], tris)
+    inside = winding_number(x[anywhere], tris) > 0.5
+    clear = np.abs(dist - grid.band) > 1e-9                           # no node exactly at the band edge
+    expected = np.where(dist <= grid.band, BAND, np.where(inside, FAR_INSIDE, FAR_OUTSIDE))
+    np.testing.assert_array_equal(nf["state"][anywhere][clear], expected[clear])
+    far = nf["state"][anywhere] != BAND
+    np.testing.assert_array_equal(nf["phi"][anywhere][far], np.where(inside[far], -grid.far, grid.far))
+    assert np.all(nf["tri"][anywhere][far] == -1)
+
+
+# ----------------------------------------------------------------------------- tests
+
+@pytest.mark.parametrize("name", list(MESHES))
+def test_nodes_match_brute_force(grids, rng, name):
+    grid, v, f = grids[name]
+    check_nodes(grid, v, f, rng, count=600)
+
+
+def test_sphere_state_at_every_node(grids):
+    """The icosphere is inscribed in its sphere, within the sagitta of its largest face."""
+    grid, v, f = grids["sphere"]
+    centre = np.array([0.01, -0.02, 0.03])
+    tris = v[f] - centre
+    sag = 1.0 - np.min(np.linalg.norm(tris.mean(axis=1), axis=1))     # deepest face centre
+    r = np.linalg.norm(nodes(grid) - centre, axis=1)
+    state = grid.state.to_numpy().ravel()
+    assert np.all(state[r < 1.0 - sag - grid.band - 1e-9] == FAR_INSIDE)
+    assert np.all(state[r > 1.0 + grid.band + 1e-9] == FAR_OUTSIDE)
+    assert np.all(state[np.abs(r - 1.0) < grid.band - sag - 1e-9] == BAND)
+
+
+def test_box_sign_at_every_node(grids):
+    """Sharp edges and corners: the pseudo-normal sign agrees with the winding number everywhere."""
+    grid, v, f = grids["box"]
+    inside = winding_number(nodes(grid), v[f]) > 0.5
+    phi = grid.phi.to_numpy().ravel()
+    dist, _ = brute_closest(nodes(grid), v[f])
+    np.testing.assert_array_equal(phi < 0, inside & (dist > 1e-12))
+
+
+def points_in_band(grid, v, f, rng, count):
+    """Random points with |phi| <= band - spacing sqrt(3)/2 (closest_feature's guaranteed range)."""
+    reach = grid.band - grid.spacing * np.sqrt(3) / 2
+    tris = v[f]
+    pick = rng.integers(0, len(f), size=4 * count)
+    w = rng.dirichlet(np.ones(3), size=pick.size)
+    on_surface = np.einsum("pk,pkd->pd", w, tris[pick])
+    x = on_surface + rng.uniform(-reach, reach, size=(pick.size, 3)) / np.sqrt(3)
+    dist, closest = brute_closest(x, tris)
+    keep = np.flatnonzero(dist <= reach)[:count]
+    return x[keep], dist[keep], closest[keep]
+
+
+@pytest.mark.parametrize("name", list(MESHES))
+def test_closest_feature_exact(grids, rng, name):
+    grid, v, f = grids[name]
+    x, dist, closest = points_in_band(grid, v, f, rng, 400)
+    inside = winding_number(x, v[f]) > 0.5
+    out = closest_feature(grid, x)
+    assert np.all(out["tri"] >= 0)
+    np.testing.assert_allclose(np.abs(out["phi"]), dist, rtol=0, atol=1e-10)
+    np.testing.assert_array_equal(out["phi"] < 0, inside)
+    np.testing.assert_allclose(out["closest"], closest, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.einsum("pk,pkd->pd", out["bary"], v[f][out["tri"]]), out["closest"], atol=1e-12)
+    # the normal is the unit gradient of the mesh SDF: x = x* + phi n
+    np.testing.assert_allclose(out["closest"] + out["phi"][:, None] * out["normal"], x, rtol=0, atol=1e-9)
+
+
+def test_closest_feature_outside_band_and_grid(grids):
+    grid, v, f = grids["sphere"]
+    x = np.array([[0.0, 0.0, 0.0], [grid.upper[0] + 1.0, 0.0, 0.0]])    # far inside; outside the grid
+    out = closest_feature(grid, x)
+    np.testing.assert_array_equal(out["tri"], [-1, -1])
+    np.testing.assert_allclose(out["phi"], [-grid.far, grid.far])
+
+
+def test_sample_sphere(grids, rng):
+    """Trilinear phi and the blended normal approach the exact mesh SDF as O(spacing^2 / R)."""
+    grid, v, f = grids["sphere"]
+    x, dist, closest = points_in_band(grid, v, f, rng, 300)
+    exact = closest_feature(grid, x)
+    phi, normal, in_band = sample(grid, x)
+    ok = in_band == 1
+    assert ok.mean() > 0.5
+    h2 = grid.spacing ** 2
+    assert np.max(np.abs(phi[ok] - exact["phi"][ok])) < h2
+    assert np.max(np.linalg.norm(normal[ok] - exact["normal"][ok], axis=1)) < 0.2   # faceted mesh: normals jump at edges
+    np.testing.assert_allclose(np.linalg.norm(normal[ok], axis=1), 1.0, atol=1e-12)
+
+
+@pytest.fixture
+def deformable_sphere(grids):
+    grid, v, f = grids["sphere"]
+    yield grid, v, f
+    grid.set_vertices(v)
+    grid.build()
+
+
+def test_deformation_rebuilds_same_object(deformable_sphere, rng):
+    grid, v, f = deformable_sphere
+    centre = v.mean(axis=0)
+    scaled = centre + 1.1 * (v - centre)
+    u = v - centre
+    bumped = centre + u * (1.0 + 0.06 * np.sin(3.0 * u[:, [0]]) * np.cos(2.0 * u[:, [1]]))
+    for moved in (scaled, bumped):
+        grid.set_vertices(moved)
+        grid.build()
+        check_nodes(grid, moved, f, rng, count=300)
+        x, dist, _ = points_in_band(grid, moved, f, rng, 200)
+        np.testing.assert_allclose(np.abs(closest_feature(grid, x)["phi"]), dist, rtol=0, atol=1e-10)
+
+
+def test_build_rejects_a_mesh_leaving_the_grid(deformable_sphere):
+    grid, v, f = deformable_sphere
+    grid.set_vertices(v + np.array([0.0, 2.0 * (grid.band + 3 * grid.spacing), 0.0]))
+    with pytest.raises(ValueError, match="strictly inside"):
+        grid.build()
+
+
+def test_bad_meshes_raise():
+    v, f = sphere_mesh()
+    lo, hi = v.min(axis=0) - 0.5, v.max(axis=0) + 0.5
+    with pytest.raises(ValueError, match="not closed.*single face"):
+        MeshSDFGrid(len(v), f[1:], lo, hi, 0.1, 0.2)
+    flipped = f.copy()
+    flipped[0] = flipped[0, ::-1]
+    with pytest.raises(ValueError, match="consistently oriented"):
+        MeshSDFGrid(len(v), flipped, lo, hi, 0.1, 0.2)
+    with pytest.raises(ValueError, match="not manifold"):
+        MeshSDFGrid(len(v), np.concatenate([f, f[:1]]), lo, hi, 0.1, 0.2)
+    with pytest.raises(ValueError, match="band"):
+        MeshSDFGrid(len(v), f, lo, hi, 0.1, 0.05)
+    with pytest.raises(ValueError, match="faces"):
+        MeshSDFGrid(len(v), f[:, :2], lo, hi, 0.1, 0.2)
+
+
+def test_inward_mesh_raises():
+    v, f = box_mesh()
+    grid = MeshSDFGrid(len(v), f[:, ::-1], v.min(axis=0) - 0.5, v.max(axis=0) + 0.5, 0.2, 0.2)
+    grid.set_vertices(v)
+    with pytest.raises(ValueError, match="inward"):
+        grid.build()

@@ -1,0 +1,92 @@
+"""Time MeshSDFGrid.build on icospheres and a torus: prints ms per build (no assertion).
+
+Geometry of Tube Maps §5 at a simulation's resolution: R = 1, h = 0.1 R, grid spacing
+0.5 h, band = h + spacing.  Rows: build (check on: one 7-number host read), build with
+check=False, its stages, the upload of new vertex positions, and closest_feature at points
+within h of the surface.  Median and min over --repeats calls (the min is the better
+estimate on a shared machine).
+
+    python tools/bench_mesh_sdf.py [--precision f32] [--threads 2] [--repeats 20]
+"""
+import argparse
+import time
+
+import numpy as np
+import trimesh
+
+from taichi_tube import runtime
+
+
+def meshes():
+    """(label, vertices, faces): icospheres of 5k, 20k, 80k faces and a 50k-face torus."""
+    for s in (4, 5, 6):
+        m = trimesh.creation.icosphere(subdivisions=s, radius=1.0)
+        yield f"icosphere({s})", m.vertices, m.faces
+    m = trimesh.creation.torus(1.0, 0.4, major_sections=250, minor_sections=100)
+    yield "torus(1, 0.4)", m.vertices, m.faces
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--arch", default="cpu", choices=["cpu", "cuda"])
+    ap.add_argument("--precision", default="f32", choices=["f32", "f64"])
+    ap.add_argument("--threads", type=int, default=None, help="CPU threads (default: all)")
+    ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--queries", type=int, default=100_000, help="closest_feature points")
+    ap.add_argument("--h", type=float, default=0.1, help="support radius h (R = 1)")
+    args = ap.parse_args()
+
+    runtime.init(arch=args.arch, precision=args.precision, cpu_threads=args.threads)
+    import taichi as ti
+    from taichi_tube.geometry.mesh_sdf import BAND, MeshSDFGrid
+
+    @ti.kernel
+    def query(grid: ti.template(), x: ti.template(), out: ti.template()):
+        for i in x:
+            phi, _, _, _, _ = grid.closest_feature(x[i])
+            out[i] = phi
+
+    def timed(label, fn):
+        fn()  # compile + warm up
+        samples = []
+        for _ in range(args.repeats):
+            ti.sync()
+            t0 = time.perf_counter()
+            fn()
+            ti.sync()
+            samples.append((time.perf_counter() - t0) * 1e3)
+        print(f"  {label:<28s} median {np.median(samples):8.3f} ms   min {min(samples):8.3f} ms")
+
+    spacing = 0.5 * args.h
+    band = args.h + spacing
+    print(f"R = 1, h = {args.h}, spacing = {spacing}, band = {band}; arch={args.arch}, "
+          f"{args.precision}, threads={args.threads or 'all'}")
+    rng = np.random.default_rng(0)
+    for label, v, f in meshes():
+        t0 = time.perf_counter()
+        grid = MeshSDFGrid.around(v, f, spacing, band)
+        first = time.perf_counter() - t0
+        in_band = int(np.sum(grid.state.to_numpy() == BAND))
+        print(f"{label}: {len(f)} faces, grid {grid.shape} = {np.prod(grid.shape)} nodes, "
+              f"{in_band} in band; construct + first build (compile) {first:.2f} s")
+        timed("build()", grid.build)
+        timed("build(check=False)", lambda: grid.build(check=False))
+        timed("  pseudo-normals", grid._pseudo_normals)
+        timed("  scatter", grid._scatter)
+        timed("  resolve band nodes", grid._resolve)
+        timed("  far-node signs", grid._sweep_far_signs)
+        timed("set_vertices (upload)", lambda: grid.set_vertices(v))
+
+        pick = rng.integers(0, len(f), size=args.queries)
+        w = rng.dirichlet(np.ones(3), size=args.queries)
+        normals = np.cross(v[f[pick, 1]] - v[f[pick, 0]], v[f[pick, 2]] - v[f[pick, 0]])
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        x_np = np.einsum("pk,pkd->pd", w, v[f[pick]]) + rng.uniform(-args.h, args.h, (args.queries, 1)) * normals
+        x = ti.Vector.field(3, runtime.real(), args.queries)
+        out = ti.field(runtime.real(), args.queries)
+        x.from_numpy(x_np.astype(runtime.np_real()))
+        timed(f"closest_feature x{args.queries}", lambda: query(grid, x, out))
+
+
+if __name__ == "__main__":
+    main()
