@@ -149,7 +149,8 @@ class ViscosityConfig(_Model):
     coefficient: float = Field(0.01, ge=0)
 
 
-class DomainConfig(_Model):
+class _Corners(_Model):
+    """An axis-aligned box given by its min and max corners."""
     min: Vec3
     max: Vec3
 
@@ -159,6 +160,10 @@ class DomainConfig(_Model):
         if bad:
             raise _problems(("max", f"must be > min in every axis ({', '.join(bad)}); fix the corners"))
         return self
+
+
+class DomainConfig(_Corners):
+    pass
 
 
 class SimulationConfig(_Model):
@@ -179,17 +184,8 @@ class SimulationConfig(_Model):
 
 # ----------------------------------------------------------------------------- fluid
 
-class FluidBlockConfig(_Model):
-    min: Vec3
-    max: Vec3
+class FluidBlockConfig(_Corners):
     velocity: Vec3 = ZERO3
-
-    @model_validator(mode="after")
-    def _ordered(self):
-        bad = [f"{'xyz'[i]}: {lo} >= {hi}" for i, (lo, hi) in enumerate(zip(self.min, self.max)) if lo >= hi]
-        if bad:
-            raise _problems(("max", f"must be > min in every axis ({', '.join(bad)}); fix the corners"))
-        return self
 
 
 class FluidParticleConfig(_Model):

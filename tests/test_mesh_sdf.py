@@ -1,7 +1,9 @@
 """MeshSDFGrid against brute force: the exact point-to-mesh distance by plane projection and
 edge segments over all triangles (independent of Ericson's region tests), the sign from the
-generalised winding number (Van Oosterom & Strackee solid angles), on an icosphere, a rotated
-box (sharp edges and corners) and a torus; then the same object after the vertices move."""
+generalised winding number (Van Oosterom & Strackee solid angles).  Meshes: an icosphere, a
+rotated box and a torus (module fixture), a rough noisy icosphere, a spiky star and a fanned
+tetrahedron (creases and tips where only the angle-weighted pseudo-normals give the right
+sign); then the same object after its vertices move."""
 import numpy as np
 import pytest
 import taichi as ti
@@ -12,13 +14,17 @@ from taichi_tube.geometry.mesh_sdf import BAND, FAR_INSIDE, FAR_OUTSIDE, MeshSDF
 
 # ----------------------------------------------------------------------------- references
 
-def brute_closest(points, tris, chunk=64):
+def chunks(points, tris, pairs=100_000):
+    return np.array_split(points, max(1, len(points) * len(tris) // pairs))
+
+
+def brute_closest(points, tris):
     """Distance from each point to the triangles ``tris`` (F, 3, 3), and the closest point."""
     a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
     n = np.cross(b - a, c - a)
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     dists, closest = [], []
-    for x in np.array_split(points, max(1, len(points) // chunk)):
+    for x in chunks(points, tris):
         s = np.einsum("pfd,fd->pf", x[:, None] - a[None], n)
         proj = x[:, None] - s[..., None] * n[None]
         inside = np.ones(s.shape, dtype=bool)
@@ -41,10 +47,10 @@ def brute_closest(points, tris, chunk=64):
     return np.concatenate(dists), np.concatenate(closest)
 
 
-def winding_number(points, tris, chunk=64):
+def winding_number(points, tris):
     """Generalised winding number: 1 inside a closed outward mesh, 0 outside."""
     out = []
-    for x in np.array_split(points, max(1, len(points) // chunk)):
+    for x in chunks(points, tris):
         a, b, c = (tris[None, :, k] - x[:, None] for k in range(3))
         la, lb, lc = (np.linalg.norm(v, axis=2) for v in (a, b, c))
         det = np.einsum("pfd,pfd->pf", a, np.cross(b, c))
@@ -124,7 +130,40 @@ def torus_mesh():
     return m.vertices @ rotation([0.3, 1.0, 0.2], 0.5).T, m.faces
 
 
-MESHES = {"sphere": (sphere_mesh, 0.06, 0.15), "box": (box_mesh, 0.04, 0.08), "torus": (torus_mesh, 0.04, 0.1)}
+def rough_mesh():
+    """A noisy icosphere: sharp creases (up to 93 degrees), saddles and dimples."""
+    m = trimesh.creation.icosphere(subdivisions=2)                    # 320 faces
+    noise = np.random.default_rng(7).uniform(-1.0, 1.0, (len(m.vertices), 1))
+    return m.vertices * (1.0 + 0.15 * noise), m.faces
+
+
+def star_mesh():
+    """An icosphere with its 12 icosahedron vertices pulled out to spikes: acute tips (face
+    normals over 90 degrees apart) and sharp concave valleys, where a face normal in place of
+    the pseudo-normal gives the wrong sign."""
+    m = trimesh.creation.icosphere(subdivisions=1)        # 80 faces; vertices 0-11: the icosahedron
+    v = m.vertices.copy()
+    v[:12] *= 2.2
+    return v @ rotation([0.2, 1.0, 0.4], 0.3).T, m.faces
+
+
+def tetrahedron_mesh(splits=5):
+    """Regular tetrahedron, face normals 109.5 degrees apart: a face normal in place of an
+    edge's or a vertex's pseudo-normal gives the wrong sign beside its edges and tips.  Edge
+    1-2 is split into ``splits`` + 1 pieces, fanning faces 012 (from vertex 0) and 132: at
+    vertex 0, unweighted face normals would then lean to face 012 enough to flip signs."""
+    corners = np.array([[1.0, 1.0, 1.0], [1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0]]) * 0.4
+    s = np.linspace(0.0, 1.0, splits + 2)[1:-1, None]
+    v = np.concatenate([corners, (1 - s) * corners[1] + s * corners[2]])
+    chain = [1, *range(4, 4 + splits), 2]                             # vertex 1 to vertex 2
+    f = [[0, 3, 1], [0, 2, 3]]
+    f += [[0, chain[i], chain[i + 1]] for i in range(splits + 1)]
+    f += [[3, chain[i + 1], chain[i]] for i in range(splits + 1)]
+    return v @ rotation([0.3, -0.5, 1.0], 0.4).T + np.array([0.01, 0.02, 0.0]), np.array(f)
+
+
+MESHES = {"sphere": (sphere_mesh, 0.06, 0.15), "box": (box_mesh, 0.04, 0.08),
+          "torus": (torus_mesh, 0.04, 0.1)}   # make, spacing, band
 
 
 @pytest.fixture(scope="module")
@@ -136,9 +175,9 @@ def grids():
     return out
 
 
-def check_nodes(grid, v, f, rng, count):
-    """Band nodes: phi = +-exact distance, closest point, barycentrics; a sample of all nodes:
-    state and sign against brute force and the winding number."""
+def check_nodes(grid, v, f, rng, count, count_anywhere=None):
+    """``count`` band nodes: phi = +-exact distance, closest point, barycentrics; ``count_anywhere``
+    nodes of the whole grid: state and sign, against brute force and the winding number."""
     tris = v[f]
     x, nf = nodes(grid), node_fields(grid)
     band = np.flatnonzero(nf["state"] == BAND)
@@ -148,13 +187,14 @@ def check_nodes(grid, v, f, rng, count):
     np.testing.assert_allclose(np.abs(nf["phi"][pick]), dist, rtol=0, atol=1e-10)
     np.testing.assert_array_equal(nf["phi"][pick] < 0, inside & (dist > 1e-12))
     # the closest point (not unique at ties) lies at the exact distance, on the triangle named
-    np.testing.assert_allclose(np.linalg.norm(x[pick] - nf["closest"][pick], axis=1), dist, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(np.linalg.norm(x[pick] - nf["closest"][pick], axis=1), dist,
+                               rtol=0, atol=1e-10)
     on_tri = np.einsum("pk,pkd->pd", nf["bary"][pick], tris[nf["tri"][pick]])
     np.testing.assert_allclose(on_tri, nf["closest"][pick], rtol=0, atol=1e-12)
     assert np.all(nf["bary"][pick] >= -1e-12) and np.allclose(nf["bary"][pick].sum(axis=1), 1.0)
     np.testing.assert_allclose(np.linalg.norm(nf["normal"][pick], axis=1), 1.0, atol=1e-12)
 
-    anywhere = rng.choice(x.shape[0], size=count, replace=False)
+    anywhere = rng.choice(x.shape[0], size=count_anywhere or count, replace=False)
     dist, _ = brute_closest(x[anywhere], tris)
     inside = winding_number(x[anywhere], tris) > 0.5
     clear = np.abs(dist - grid.band) > 1e-9                           # no node exactly at the band edge
@@ -163,36 +203,6 @@ def check_nodes(grid, v, f, rng, count):
     far = nf["state"][anywhere] != BAND
     np.testing.assert_array_equal(nf["phi"][anywhere][far], np.where(inside[far], -grid.far, grid.far))
     assert np.all(nf["tri"][anywhere][far] == -1)
-
-
-# ----------------------------------------------------------------------------- tests
-
-@pytest.mark.parametrize("name", list(MESHES))
-def test_nodes_match_brute_force(grids, rng, name):
-    grid, v, f = grids[name]
-    check_nodes(grid, v, f, rng, count=600)
-
-
-def test_sphere_state_at_every_node(grids):
-    """The icosphere is inscribed in its sphere, within the sagitta of its largest face."""
-    grid, v, f = grids["sphere"]
-    centre = np.array([0.01, -0.02, 0.03])
-    tris = v[f] - centre
-    sag = 1.0 - np.min(np.linalg.norm(tris.mean(axis=1), axis=1))     # deepest face centre
-    r = np.linalg.norm(nodes(grid) - centre, axis=1)
-    state = grid.state.to_numpy().ravel()
-    assert np.all(state[r < 1.0 - sag - grid.band - 1e-9] == FAR_INSIDE)
-    assert np.all(state[r > 1.0 + grid.band + 1e-9] == FAR_OUTSIDE)
-    assert np.all(state[np.abs(r - 1.0) < grid.band - sag - 1e-9] == BAND)
-
-
-def test_box_sign_at_every_node(grids):
-    """Sharp edges and corners: the pseudo-normal sign agrees with the winding number everywhere."""
-    grid, v, f = grids["box"]
-    inside = winding_number(nodes(grid), v[f]) > 0.5
-    phi = grid.phi.to_numpy().ravel()
-    dist, _ = brute_closest(nodes(grid), v[f])
-    np.testing.assert_array_equal(phi < 0, inside & (dist > 1e-12))
 
 
 def points_in_band(grid, v, f, rng, count):
@@ -208,6 +218,69 @@ def points_in_band(grid, v, f, rng, count):
     return x[keep], dist[keep], closest[keep]
 
 
+# ----------------------------------------------------------------------------- tests
+
+@pytest.mark.parametrize("name", list(MESHES))
+def test_nodes_match_brute_force(grids, rng, name):
+    grid, v, f = grids[name]
+    check_nodes(grid, v, f, rng, count=600)
+
+
+def test_rough_mesh_every_band_node(rng):
+    """Every band node against brute force: the scatter's prisms (module docstring) miss no
+    closest triangle at creases, saddles and dimples."""
+    v, f = rough_mesh()
+    grid = MeshSDFGrid.around(v, f, 0.06, 0.1)
+    check_nodes(grid, v, f, rng, count=int(np.prod(grid.shape)), count_anywhere=3000)
+
+
+def test_star_band_nodes(rng):
+    """Every band node of the star (and a sample of the rest): distance, state and sign."""
+    v, f = star_mesh()
+    grid = MeshSDFGrid.around(v, f, 0.1, 0.2)
+    state = grid.state.to_numpy().ravel()
+    pick = np.union1d(np.flatnonzero(state == BAND), rng.choice(state.size, size=5000, replace=False))
+    x, phi, state = nodes(grid)[pick], grid.phi.to_numpy().ravel()[pick], state[pick]
+    dist, _ = brute_closest(x, v[f])
+    inside = winding_number(x, v[f]) > 0.5
+    clear = np.abs(dist - grid.band) > 1e-9
+    np.testing.assert_array_equal((state == BAND)[clear], (dist <= grid.band)[clear])
+    np.testing.assert_allclose(np.abs(phi[state == BAND]), dist[state == BAND], rtol=0, atol=1e-10)
+    np.testing.assert_array_equal(phi < 0, inside & (dist > 1e-12))
+
+
+def test_sphere_state_at_every_node(grids):
+    """The icosphere is inscribed in its sphere, within the sagitta of its largest face."""
+    grid, v, f = grids["sphere"]
+    centre = np.array([0.01, -0.02, 0.03])
+    tris = v[f] - centre
+    sag = 1.0 - np.min(np.linalg.norm(tris.mean(axis=1), axis=1))     # deepest face centre
+    r = np.linalg.norm(nodes(grid) - centre, axis=1)
+    state = grid.state.to_numpy().ravel()
+    assert np.all(state[r < 1.0 - sag - grid.band - 1e-9] == FAR_INSIDE)
+    assert np.all(state[r > 1.0 + grid.band + 1e-9] == FAR_OUTSIDE)
+    assert np.all(state[np.abs(r - 1.0) < grid.band - sag - 1e-9] == BAND)
+
+
+@pytest.mark.parametrize("name", ["box", "aligned box", "tetrahedron"])
+def test_sharp_mesh_every_node(grids, name):
+    """Sharp edges and corners: distance and pseudo-normal sign at every node.  The aligned
+    box has its faces on grid planes (nodes on the surface, face normals along the rows)."""
+    if name == "box":
+        grid, v, f = grids["box"]
+    else:
+        m = trimesh.creation.box(extents=(0.8, 0.6, 0.5))
+        v, f = tetrahedron_mesh() if name == "tetrahedron" else (m.vertices, m.faces)
+        grid = MeshSDFGrid.around(v, f, 0.05, 0.1)
+    x = nodes(grid)
+    inside = winding_number(x, v[f]) > 0.5
+    phi, state = grid.phi.to_numpy().ravel(), grid.state.to_numpy().ravel()
+    dist, _ = brute_closest(x, v[f])
+    off = dist > 1e-12                                                # either sign on the surface
+    np.testing.assert_array_equal((phi < 0)[off], inside[off])
+    np.testing.assert_allclose(np.abs(phi[state == BAND]), dist[state == BAND], rtol=0, atol=1e-10)
+
+
 @pytest.mark.parametrize("name", list(MESHES))
 def test_closest_feature_exact(grids, rng, name):
     grid, v, f = grids[name]
@@ -218,13 +291,14 @@ def test_closest_feature_exact(grids, rng, name):
     np.testing.assert_allclose(np.abs(out["phi"]), dist, rtol=0, atol=1e-10)
     np.testing.assert_array_equal(out["phi"] < 0, inside)
     np.testing.assert_allclose(out["closest"], closest, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(np.einsum("pk,pkd->pd", out["bary"], v[f][out["tri"]]), out["closest"], atol=1e-12)
+    on_tri = np.einsum("pk,pkd->pd", out["bary"], v[f][out["tri"]])
+    np.testing.assert_allclose(on_tri, out["closest"], rtol=0, atol=1e-12)
     # the normal is the unit gradient of the mesh SDF: x = x* + phi n
     np.testing.assert_allclose(out["closest"] + out["phi"][:, None] * out["normal"], x, rtol=0, atol=1e-9)
 
 
 def test_closest_feature_outside_band_and_grid(grids):
-    grid, v, f = grids["sphere"]
+    grid = grids["sphere"][0]
     x = np.array([[0.0, 0.0, 0.0], [grid.upper[0] + 1.0, 0.0, 0.0]])    # far inside; outside the grid
     out = closest_feature(grid, x)
     np.testing.assert_array_equal(out["tri"], [-1, -1])
@@ -234,14 +308,15 @@ def test_closest_feature_outside_band_and_grid(grids):
 def test_sample_sphere(grids, rng):
     """Trilinear phi and the blended normal approach the exact mesh SDF as O(spacing^2 / R)."""
     grid, v, f = grids["sphere"]
-    x, dist, closest = points_in_band(grid, v, f, rng, 300)
+    x, _, _ = points_in_band(grid, v, f, rng, 300)
     exact = closest_feature(grid, x)
     phi, normal, in_band = sample(grid, x)
     ok = in_band == 1
     assert ok.mean() > 0.5
     h2 = grid.spacing ** 2
     assert np.max(np.abs(phi[ok] - exact["phi"][ok])) < h2
-    assert np.max(np.linalg.norm(normal[ok] - exact["normal"][ok], axis=1)) < 0.2   # faceted mesh: normals jump at edges
+    # loose: the mesh SDF's gradient turns by a dihedral angle (~0.1 rad here) across a crease
+    assert np.max(np.linalg.norm(normal[ok] - exact["normal"][ok], axis=1)) < 0.2
     np.testing.assert_allclose(np.linalg.norm(normal[ok], axis=1), 1.0, atol=1e-12)
 
 

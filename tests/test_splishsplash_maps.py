@@ -110,7 +110,8 @@ def test_value_belongs_to_its_point(probe, meshes):
 
 @pytest.mark.parametrize("kw, word", [({"method": 2}, "method"), ({"points": np.zeros((3, 2))}, "points"),
                                       ({"points": np.full((1, 3), 9.0)}, "domain"),
-                                      ({"resolution": (4, 4)}, "resolution"), ({"tube_map_order": 3}, "tube_map_order")])
+                                      ({"resolution": (4, 4)}, "resolution"),
+                                      ({"tube_map_order": 3}, "tube_map_order")])
 def test_bad_input_names_the_parameter(meshes, kw, word):
     args = dict(mesh_path=meshes[2], particle_radius=R_PARTICLE, resolution=8, method=3, tube_map_order=2,
                 points=np.array([[1.1, 0.0, 0.0]]))

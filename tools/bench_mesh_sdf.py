@@ -1,7 +1,7 @@
 """Time MeshSDFGrid.build on icospheres and a torus: prints ms per build (no assertion).
 
 Geometry of Tube Maps §5 at a simulation's resolution: R = 1, h = 0.1 R, grid spacing
-0.5 h, band = h + spacing.  Rows: build (check on: one 7-number host read), build with
+0.5 h, band = h + spacing.  Rows: build (check on: reads back the mesh's bounding box and volume), build with
 check=False, its stages, the upload of new vertex positions, and closest_feature at points
 within h of the surface.  Median and min over --repeats calls (the min is the better
 estimate on a shared machine).
@@ -81,7 +81,9 @@ def main() -> None:
         w = rng.dirichlet(np.ones(3), size=args.queries)
         normals = np.cross(v[f[pick, 1]] - v[f[pick, 0]], v[f[pick, 2]] - v[f[pick, 0]])
         normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-        x_np = np.einsum("pk,pkd->pd", w, v[f[pick]]) + rng.uniform(-args.h, args.h, (args.queries, 1)) * normals
+        offset = rng.uniform(-args.h, args.h, (args.queries, 1)) * normals
+        x_np = np.einsum("pk,pkd->pd", w, v[f[pick]]) + offset     # within h of the surface
+        x_np = x_np[np.lexsort(np.floor(x_np / args.h).T[::-1])]   # cell order, as particles are kept
         x = ti.Vector.field(3, runtime.real(), args.queries)
         out = ti.field(runtime.real(), args.queries)
         x.from_numpy(x_np.astype(runtime.np_real()))

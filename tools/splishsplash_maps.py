@@ -31,6 +31,7 @@ the surface when 0 < SDF <= 0.1 r. In 2.19.0 rho_B is the plain integral of gamm
 gamma(s) = 1 - 5 s / h (s < h / 5), with no 0.8 factor.
 """
 import argparse
+import json
 import math
 import pathlib
 import sys
@@ -272,8 +273,9 @@ def accuracy_table(subdivisions=5, h_over_R=0.1, cell=0.5, d_over_h=np.linspace(
     """rho_B of SPlisHSPlasH's variants around a unit icosphere vs the exact unit-sphere integral.
 
     h = h_over_R (R = 1), r = h / 4, map cells <= cell * h. Returns {"h", "r", "resolution",
-    "cell" (m per axis), "n_faces", "d_over_h", "exact" (n_d,), "mesh_d" (n_dirs, n_d): the
-    points' distance to the icosphere, whose faces lie inside the true sphere, "exact_at_mesh_d":
+    "cell" (m per axis), "n_faces", "d_over_h", "directions" (n_dirs, 3), "exact" (n_d,),
+    "mesh_d" (n_dirs, n_d): the points' distance to the icosphere, whose faces lie inside the true
+    sphere, "exact_at_mesh_d":
     the exact sphere value at that distance (what a perfect map of the mesh's own SDF would give, to
     first order), "variants": {(method, order): {"values": (n_dirs, n_d), "error": values - exact,
     "map_ms"}}}.
@@ -283,9 +285,9 @@ def accuracy_table(subdivisions=5, h_over_R=0.1, cell=0.5, d_over_h=np.linspace(
         raise ValueError(f"h_over_R (support radius / sphere radius) must be in (0, 1), got {h_over_R}")
     h = float(h_over_R)
     d_over_h = np.asarray(d_over_h, dtype=float)
-    pts, _ = sphere_points(d_over_h, n_dirs, h, 1.0, seed)
+    pts, dirs = sphere_points(d_over_h, n_dirs, h, 1.0, seed)
     exact = rho_b_sphere(d_over_h * h, 1.0, h)
-    out = {"h": h, "r": h / 4, "d_over_h": d_over_h, "exact": exact, "variants": {}}
+    out = {"h": h, "r": h / 4, "d_over_h": d_over_h, "directions": dirs, "exact": exact, "variants": {}}
     with tempfile.TemporaryDirectory(prefix="splishsplash_sphere_") as tmp:
         mesh = icosphere_obj(subdivisions, tmp)
         resolution = resolution_for_cell(mesh, h, cell)
@@ -319,6 +321,12 @@ def _times_table(rows, header=True):
     return "\n".join(lines)
 
 
+def _error_row(key, abs_error, far):
+    """max and mean |error| over all d/h, then over the d/h in `far`."""
+    e = abs_error
+    return f"{_label(*key):<26}{e.max():>11.4f}{e.mean():>11.4f}{e[:, far].max():>12.4f}{e[:, far].mean():>13.4f}"
+
+
 def _accuracy_report(table):
     d = table["d_over_h"]
     far = d >= 0.05 - 1e-12
@@ -326,25 +334,31 @@ def _accuracy_report(table):
              f"map {'x'.join(map(str, table['resolution']))} cells of {max(table['cell']) / table['h']:.3f} h, "
              f"{table['variants'][next(iter(table['variants']))]['values'].shape[0]} directions x {len(d)} d/h in "
              f"[{d.min():g}, {d.max():g}]; |error| of rho_B/rho0 against the exact sphere integral",
-             f"{'variant':<26}{'max [0,1]':>11}{'mean [0,1]':>11}{'max [.05,1]':>12}{'mean [.05,1]':>13}{'map ms':>9}"]
+             f"{'variant':<26}{'max [0,1]':>11}{'mean [0,1]':>11}{'max [.05,1]':>12}{'mean [.05,1]':>13}"
+             f"{'map ms':>9}  worst on [.05,1] (direction, d/h)"]
     for key, v in table["variants"].items():
         e = np.abs(v["error"])
-        lines.append(f"{_label(*key):<26}{e.max():>11.4f}{e.mean():>11.4f}{e[:, far].max():>12.4f}"
-                     f"{e[:, far].mean():>13.4f}{v['map_ms']:>9.0f}")
+        worst = np.unravel_index(np.argmax(np.where(far, e, -1.0)), e.shape)
+        lines.append(_error_row(key, e, far) + f"{v['map_ms']:>9.0f}  ({worst[0]}, {d[worst[1]]:.2f})")
     offset = (table["mesh_d"] - d * table["h"]) / table["h"]
     facet = table["exact_at_mesh_d"] - table["exact"]
     lines.append(f"the icosphere's faces: mesh SDF - true d = {offset.min():.4f} .. {offset.max():.4f} h at these "
                  f"points, which alone shifts the exact value by {facet.min():.4f} .. {facet.max():.4f}; "
                  "|value - exact at the mesh SDF|:")
     for key, v in table["variants"].items():
-        e = np.abs(v["values"] - table["exact_at_mesh_d"])
-        lines.append(f"{_label(*key):<26}{e.max():>11.4f}{e.mean():>11.4f}{e[:, far].max():>12.4f}{e[:, far].mean():>13.4f}")
+        lines.append(_error_row(key, np.abs(v["values"] - table["exact_at_mesh_d"]), far))
     lines.append("mean signed error (value - exact at the true d) over the directions, per d/h:")
     lines.append(f"{'d/h':>6}{'exact':>9}" + "".join(f"{_label(*k):>28}" for k in table["variants"]))
     for j, dj in enumerate(d):
         lines.append(f"{dj:>6.3f}{table['exact'][j]:>9.4f}"
                      + "".join(f"{v['error'][:, j].mean():>28.4f}" for v in table["variants"].values()))
     return "\n".join(lines)
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {(f"{k[0]}:{k[1]}" if isinstance(k, tuple) else k): _jsonable(v) for k, v in value.items()}
+    return value.tolist() if isinstance(value, np.ndarray) else value
 
 
 def _parse_variant(text):
@@ -378,6 +392,7 @@ def main(argv=None):
     a.add_argument("--variants", nargs="+", default=[f"{m}:{o}" for m, o in VARIANTS],
                    help="method:tubeMapOrder, e.g. 1 3:0 3:1 3:2 (leave out 1 to skip the slow density map)")
     a.add_argument("--threads", type=int, default=2, help="OMP_NUM_THREADS of the child")
+    a.add_argument("--json", type=pathlib.Path, default=None, help="also write the table (all values) here")
     args = ap.parse_args(argv)
     if not sps.available():
         sys.exit("pysplishsplash is not installed: pip install pysplishsplash==2.19.0")
@@ -398,6 +413,8 @@ def main(argv=None):
                                args.directions, args.seed, [_parse_variant(v) for v in args.variants],
                                threads=args.threads)
         print(_accuracy_report(table))
+        if args.json is not None:
+            args.json.write_text(json.dumps(_jsonable(table), indent=1))
 
 
 if __name__ == "__main__":

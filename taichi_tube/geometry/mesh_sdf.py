@@ -21,9 +21,21 @@ per axis (the last node at or beyond ``upper``), in the solid's body frame.  Per
 Build, all in Taichi:
 1. face normals and corner angles; angle-weighted vertex pseudo-normals and edge
    pseudo-normals (sum of the two face normals), Baerentzen & Aanaes (2005);
-2. scatter, parallel over triangles: every node within ``band`` of a triangle gets the key
-   ``quantised distance << id_bits | triangle`` by ``atomic_min`` (one pass: the winner is
-   the closest triangle up to a distance quantum of ``band / 2^(62 - id_bits)``);
+2. scatter, parallel over triangles: each node within ``band`` of a triangle t that t can be
+   closest to gets the key ``quantised distance << id_bits | t`` by ``atomic_min`` (one pass;
+   the winner is the closest triangle up to a distance quantum ``band / 2^(62 - id_bits)``,
+   far below rounding).  Which nodes t can be closest to: if x* on t is the closest point of
+   x, then x - x* lies in the normal cone at x*, and that lies in +-cone(normals of the faces
+   at x*'s feature).  For a face that is n; for an edge, the 2D wedge of its two normals; for
+   a vertex, were neither +-(x - x*) in the cone of its face normals, these would lie in a
+   half-space {u . n >= 0} with u normal to x - x*, and the fan of edges e, all in the
+   half-space (x - x*) . e <= 0, would have to wind monotonically about u: impossible short of
+   a degenerate fan.  So x - x* is within the widest angle theta_t between n_t and a face
+   sharing a vertex with t: x lies in the prism |n_t . (x - a)| <= band, at most
+   ``band sin(theta_t)`` beside t (``face_reach``; ``band`` where theta_t >= 90 degrees, as at
+   a box's corners).  On a 50k-face torus this visits ~4 nodes per triangle instead of the
+   ~140 within band of it, with identical results (tests compare every band node with brute
+   force on rough and sharp meshes);
 3. per band node: exact closest point (Ericson 2005, §5.1.5) on the winning triangle; the
    sign is that of ``(x - x*) . N`` with N the pseudo-normal of the closest feature (face,
    edge or vertex), which is correct for any closed, outward-oriented mesh;
@@ -35,6 +47,11 @@ Build, all in Taichi:
 The mesh must be closed (watertight, every edge shared by exactly two faces) and
 consistently oriented; the constructor raises a ``ValueError`` otherwise, and ``build()``
 raises if the enclosed volume is negative (faces oriented inward) or the mesh leaves the grid.
+
+Queries (``@ti.func``, for kernels elsewhere): :meth:`MeshSDFGrid.sample` interpolates the
+node fields trilinearly (cheap, O(spacing^2) accurate); :meth:`MeshSDFGrid.closest_feature`
+returns the exact distance to the mesh, its closest point, triangle and barycentrics.
+Memory: 96 bytes per node in f64 (56 in f32), plus the mesh.
 """
 import numpy as np
 import taichi as ti
@@ -128,7 +145,7 @@ def mesh_topology(faces: np.ndarray, num_vertices: int) -> dict:
     Raises ValueError naming the defect for open, non-manifold or inconsistently oriented meshes.
     """
     f = faces.shape[0]
-    directed = np.stack([faces, np.roll(faces, -1, axis=1)], axis=-1).reshape(-1, 2)  # edge k of face t at 3t + k
+    directed = np.stack([faces, np.roll(faces, -1, axis=1)], axis=-1).reshape(-1, 2)  # edge k of t: row 3t + k
     lo, hi = directed.min(axis=1), directed.max(axis=1)
     _, first, edge_id, counts = np.unique(lo * np.int64(num_vertices) + hi, return_index=True,
                                           return_inverse=True, return_counts=True)
@@ -175,11 +192,13 @@ class MeshSDFGrid:
 
     def __init__(self, num_vertices: int, faces, lower, upper, spacing: float, band: float):
         num_vertices = int(num_vertices)
-        if num_vertices < 3:
+        if num_vertices < 4:
             raise ValueError(f"num_vertices: a closed mesh needs at least 4 vertices (got {num_vertices})")
         faces = np.asarray(faces)
-        if faces.ndim != 2 or faces.shape[1] != 3 or faces.shape[0] < 4 or not np.issubdtype(faces.dtype, np.integer):
-            raise ValueError(f"faces: expected an (F, 3) integer array with F >= 4, got {faces.dtype} {faces.shape}")
+        if (faces.ndim != 2 or faces.shape[1] != 3 or faces.shape[0] < 4
+                or not np.issubdtype(faces.dtype, np.integer)):
+            raise ValueError(f"faces: expected an (F, 3) integer array with F >= 4, "
+                             f"got {faces.dtype} {faces.shape}")
         faces = faces.astype(np.int64)
         if faces.min() < 0 or faces.max() >= num_vertices:
             raise ValueError(f"faces: vertex indices must lie in [0, num_vertices = {num_vertices}), "
@@ -188,15 +207,17 @@ class MeshSDFGrid:
             raise ValueError("faces: some faces repeat a vertex index (degenerate triangles); remove them")
         lower = np.asarray(lower, dtype=np.float64)
         upper = np.asarray(upper, dtype=np.float64)
-        if lower.shape != (3,) or upper.shape != (3,) or not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
+        if lower.shape != (3,) or upper.shape != (3,) or not np.all(np.isfinite(np.r_[lower, upper])):
             raise ValueError(f"lower, upper: expected 3 finite numbers each, got {lower!r}, {upper!r}")
         spacing, band = float(spacing), float(band)
         if not (np.isfinite(spacing) and spacing > 0):
             raise ValueError(f"spacing: must be a positive length, got {spacing!r}")
         if not (np.isfinite(band) and band >= spacing):
-            raise ValueError(f"band: must be >= spacing = {spacing} (far-node signs rely on it), got {band!r}")
+            raise ValueError(f"band: must be >= spacing = {spacing} (far-node signs rely on it), "
+                             f"got {band!r}")
         if np.any(upper - lower < spacing):
-            raise ValueError(f"upper: must exceed lower by at least one spacing per axis, got {lower} .. {upper}")
+            raise ValueError(f"upper: must exceed lower by at least one spacing per axis, "
+                             f"got {lower} .. {upper}")
         topo = mesh_topology(faces, num_vertices)
         shape = tuple(int(n) for n in np.ceil((upper - lower) / spacing - 1e-9).astype(np.int64) + 1)
 
@@ -208,11 +229,12 @@ class MeshSDFGrid:
         self.far = band + spacing                      # |phi| stored at far nodes
         self._lower = [float(v) for v in lower]        # compile-time constants for the kernels
         self._normal_tol = spacing * (1e-9 if runtime.precision() == "f64" else 1e-4)
+        self._clip_pad = 1e-3 * spacing                # scatter prisms grown against rounding
         self._id_bits = max(1, (self.num_faces - 1).bit_length())
         self._key_scale = float(2 ** (62 - self._id_bits) - 1) / band
 
         real = runtime.real()
-        self.real = real
+        self._real = real
         self.vertices = ti.Vector.field(3, real, num_vertices)
         self.faces = ti.Vector.field(3, ti.i32, self.num_faces)
         self.face_edges = ti.Vector.field(3, ti.i32, self.num_faces)
@@ -229,7 +251,10 @@ class MeshSDFGrid:
         self.corner_angle = ti.Vector.field(3, real, self.num_faces)
         self.edge_normal = ti.Vector.field(3, real, self.edge_faces.shape[0])
         self.vertex_normal = ti.Vector.field(3, real, num_vertices)
-        self._extent = ti.field(real, 7)                  # vertex min xyz, max xyz, enclosed volume
+        self.face_reach = ti.field(real, self.num_faces)    # lateral reach of each face's scatter
+        self._mesh_lower = ti.Vector.field(3, real, ())    # bounding box of the mesh and its volume,
+        self._mesh_upper = ti.Vector.field(3, real, ())    # read back by build(check=True)
+        self._volume = ti.field(real, ())
 
         self.phi = ti.field(real, shape)
         self.state = ti.field(ti.i32, shape)
@@ -240,7 +265,8 @@ class MeshSDFGrid:
         self._key = ti.field(ti.i64, shape)
 
     @classmethod
-    def around(cls, vertices, faces, spacing: float, band: float, padding: float | None = None) -> "MeshSDFGrid":
+    def around(cls, vertices, faces, spacing: float, band: float,
+               padding: float | None = None) -> "MeshSDFGrid":
         """A grid around the bounding box of ``vertices`` grown by ``padding`` (default
         ``band + 2 spacing``), with the vertices uploaded and built."""
         x = np.asarray(vertices, dtype=np.float64)
@@ -261,21 +287,22 @@ class MeshSDFGrid:
     def build(self, check: bool = True) -> None:
         """Recompute pseudo-normals and every node field from :attr:`vertices`.
 
-        ``check`` (default) reads back 7 numbers to verify that the mesh lies strictly inside
-        the grid and encloses a positive volume, raising ValueError otherwise; ``check=False``
-        skips that host read for a caller who guarantees both.
+        ``check`` (default) reads back the mesh's bounding box and volume to verify that the
+        mesh lies strictly inside the grid and encloses a positive volume, raising ValueError
+        otherwise; ``check=False`` skips that host read for a caller who guarantees both.
         """
         self._pseudo_normals()
         if check:
             self._measure()
-            e = self._extent.to_numpy()
-            if np.any(e[:3] <= self.lower) or np.any(e[3:6] >= self.upper):
+            lo, hi = self._mesh_lower.to_numpy(), self._mesh_upper.to_numpy()
+            volume = float(self._volume[None])
+            if np.any(lo <= self.lower) or np.any(hi >= self.upper):
                 raise ValueError(
-                    f"vertices: the mesh (bounding box {e[:3]} .. {e[3:6]}) must lie strictly inside the "
+                    f"vertices: the mesh (bounding box {lo} .. {hi}) must lie strictly inside the "
                     f"grid {self.lower} .. {self.upper}; enlarge lower/upper (by band + spacing or more)")
-            if not e[6] > 0:
-                raise ValueError(f"vertices: the mesh encloses a non-positive volume ({e[6]:.3g}): its faces "
-                                 f"point inward; reverse the winding (faces[:, ::-1])")
+            if not volume > 0:
+                raise ValueError(f"vertices: the mesh encloses a non-positive volume ({volume:.3g}): its "
+                                 f"faces point inward; reverse the winding (faces[:, ::-1])")
         self._scatter()
         self._resolve()
         self._sweep_far_signs()
@@ -289,14 +316,15 @@ class MeshSDFGrid:
 
     @ti.func
     def _node(self, I):
-        return ti.Vector(self._lower) + self.spacing * ti.cast(I, self.real)
+        return ti.Vector(self._lower) + self.spacing * ti.cast(I, self._real)
 
     @ti.kernel
     def _pseudo_normals(self):
         for t in self.faces:
             a, b, c = self._corners(t)
             self.face_normal[t] = _safe_normalized((b - a).cross(c - a))
-            self.corner_angle[t] = ti.Vector([_angle(b - a, c - a), _angle(c - b, a - b), _angle(a - c, b - c)])
+            angle_a, angle_b = _angle(b - a, c - a), _angle(c - b, a - b)
+            self.corner_angle[t] = ti.Vector([angle_a, angle_b, ti.math.pi - angle_a - angle_b])
         for e in self.edge_faces:
             f = self.edge_faces[e]
             self.edge_normal[e] = _safe_normalized(self.face_normal[f[0]] + self.face_normal[f[1]])
@@ -306,20 +334,44 @@ class MeshSDFGrid:
                 corner = self.corners[s]
                 n += self.corner_angle[corner // 3][corner % 3] * self.face_normal[corner // 3]
             self.vertex_normal[v] = _safe_normalized(n)
+        for t in self.faces:
+            # x - x* lies within theta_t of +-n_t (the widest angle between n_t and a face sharing
+            # a vertex with t; module docstring), so x is within band sin(theta_t) of t beside it
+            n = self.face_normal[t]
+            cos_min = 1.0 + 0.0 * n[0]
+            for k in range(3):
+                v = self.faces[t][k]
+                for s in range(self.corner_offsets[v], self.corner_offsets[v + 1]):
+                    cos_min = ti.min(cos_min, n.dot(self.face_normal[self.corners[s] // 3]))
+            reach = self.band
+            if cos_min > 0:
+                reach *= ti.sqrt(ti.max(1.0 - cos_min * cos_min, 0.0))
+            self.face_reach[t] = reach + self._clip_pad
 
     @ti.kernel
     def _measure(self):
-        for d in ti.static(range(3)):
-            self._extent[d] = ti.math.inf
-            self._extent[3 + d] = -ti.math.inf
-        self._extent[6] = 0.0
+        self._mesh_lower[None] = ti.Vector([ti.math.inf, ti.math.inf, ti.math.inf])
+        self._mesh_upper[None] = -ti.Vector([ti.math.inf, ti.math.inf, ti.math.inf])
+        self._volume[None] = 0.0
         for t in self.faces:
             a, b, c = self._corners(t)
             o = ti.Vector(self._lower)
-            ti.atomic_add(self._extent[6], (a - o).dot((b - o).cross(c - o)) / 6.0)
-            for d in ti.static(range(3)):
-                ti.atomic_min(self._extent[d], ti.min(a[d], b[d], c[d]))
-                ti.atomic_max(self._extent[3 + d], ti.max(a[d], b[d], c[d]))
+            self._volume[None] += (a - o).dot((b - o).cross(c - o)) / 6.0
+            ti.atomic_min(self._mesh_lower[None], ti.min(a, b, c))
+            ti.atomic_max(self._mesh_upper[None], ti.max(a, b, c))
+
+    @ti.func
+    def _clip_row(self, k0, k1, x0, m, c):
+        """Narrow the node range [k0, k1] (floats) of the z-row through x0 to m . x <= c."""
+        slope = m[2] * self.spacing
+        rhs = c - m.dot(x0)
+        if slope > 0:
+            k1 = ti.min(k1, rhs / slope)
+        elif slope < 0:
+            k0 = ti.max(k0, rhs / slope)
+        elif rhs < 0:
+            k1 = k0 - 1.0
+        return k0, k1
 
     @ti.kernel
     def _scatter(self):
@@ -328,29 +380,38 @@ class MeshSDFGrid:
         for t in self.faces:
             a, b, c = self._corners(t)
             n = self.face_normal[t]
-            g = (a + b + c) / 3.0
-            reach = ti.sqrt(ti.max((a - g).norm_sqr(), (b - g).norm_sqr(), (c - g).norm_sqr())) + self.band
-            q = (g - ti.Vector(self._lower)) / self.spacing
-            r = reach / self.spacing
-            lo = ti.max(ti.cast(ti.ceil(q - r), ti.i32), 0)
-            hi = ti.min(ti.cast(ti.floor(q + r), ti.i32), ti.Vector(self.shape) - 1)
-            # nodes in the ball around the triangle, row by row; then the slab |n.(x - a)| <= band
-            for i in range(lo[0], hi[0] + 1):
-                for j in range(lo[1], hi[1] + 1):
-                    rest = r * r - (i - q[0]) ** 2 - (j - q[1]) ** 2
-                    if rest >= 0:
-                        half = ti.sqrt(rest)
-                        k0 = ti.max(ti.cast(ti.ceil(q[2] - half), ti.i32), 0)
-                        k1 = ti.min(ti.cast(ti.floor(q[2] + half), ti.i32), self.shape[2] - 1)
-                        for k in range(k0, k1 + 1):
-                            x = self._node(ti.Vector([i, j, k]))
-                            if ti.abs(n.dot(x - a)) <= self.band:
-                                p, _, _ = closest_point_on_triangle(x, a, b, c)
-                                d2 = (x - p).norm_sqr()
-                                if d2 <= self.band * self.band:
-                                    key = (ti.cast(ti.sqrt(d2) * self._key_scale, ti.i64) << self._id_bits) | ti.cast(t, ti.i64)
-                                    if key < self._key[i, j, k]:   # skip most atomics
-                                        ti.atomic_min(self._key[i, j, k], key)
+            reach = self.face_reach[t]
+            slab = self.band + self._clip_pad
+            # the prism |n.(x - a)| <= band, within `reach` of t beside it: its bounding box (the
+            # lateral disc of radius reach spans reach sqrt(1 - n_d^2) along axis d) ...
+            extent = reach * ti.sqrt(ti.max(1.0 - n * n, 0.0)) + slab * ti.abs(n)
+            origin = ti.Vector(self._lower)
+            top = ti.cast(ti.Vector(self.shape) - 1, self._real)
+            lo = ti.cast(ti.max(ti.ceil((ti.min(a, b, c) - extent - origin) / self.spacing), 0.0), ti.i32)
+            hi = ti.cast(ti.min(ti.floor((ti.max(a, b, c) + extent - origin) / self.spacing), top), ti.i32)
+            # ... and, row by row along z, its faces: the slab and the edges pushed out by reach
+            # (outward edge normals m = edge x n; their corners reach a little further: harmless)
+            m0 = _safe_normalized((b - a).cross(n))
+            m1 = _safe_normalized((c - b).cross(n))
+            m2 = _safe_normalized((a - c).cross(n))
+            for i, j in ti.ndrange((lo[0], hi[0] + 1), (lo[1], hi[1] + 1)):
+                x0 = self._node(ti.Vector([i, j, 0]))
+                k0, k1 = ti.cast(lo[2], self._real), ti.cast(hi[2], self._real)
+                k0, k1 = self._clip_row(k0, k1, x0, n, n.dot(a) + slab)
+                k0, k1 = self._clip_row(k0, k1, x0, -n, slab - n.dot(a))
+                k0, k1 = self._clip_row(k0, k1, x0, m0, m0.dot(a) + reach)
+                k0, k1 = self._clip_row(k0, k1, x0, m1, m1.dot(b) + reach)
+                k0, k1 = self._clip_row(k0, k1, x0, m2, m2.dot(c) + reach)
+                k0, k1 = ti.min(k0, top[2] + 1.0), ti.max(k1, -1.0)     # finite before the casts
+                for k in range(ti.cast(ti.ceil(k0), ti.i32), ti.cast(ti.floor(k1), ti.i32) + 1):
+                    x = self._node(ti.Vector([i, j, k]))
+                    p, _, _ = closest_point_on_triangle(x, a, b, c)
+                    d2 = (x - p).norm_sqr()
+                    if d2 <= self.band * self.band:
+                        quantum = ti.cast(ti.sqrt(d2) * self._key_scale, ti.i64)
+                        key = (quantum << self._id_bits) | ti.cast(t, ti.i64)
+                        if key < self._key[i, j, k]:   # skip most atomics
+                            ti.atomic_min(self._key[i, j, k], key)
 
     @ti.func
     def _pseudo_normal(self, t, feature):
@@ -390,7 +451,7 @@ class MeshSDFGrid:
                 self.phi[I], self.normal[I], self.closest[I], self.bary[I] = phi, normal, p, bary
                 self.tri[I] = t
                 self.state[I] = BAND
-            else:   # sign set by the sweep
+            else:   # far: the sweep sets the sign
                 self.phi[I] = self.far
                 self.normal[I] = x * 0.0
                 self.closest[I] = x
@@ -420,7 +481,7 @@ class MeshSDFGrid:
             if q[d] < 0 or q[d] > self.shape[d] - 1:
                 inside = 0
         base = ti.min(ti.max(ti.cast(ti.floor(q), ti.i32), 0), ti.Vector(self.shape) - 2)
-        return base, q - ti.cast(base, self.real), inside
+        return base, q - ti.cast(base, self._real), inside
 
     @ti.func
     def sample(self, x):
@@ -479,7 +540,7 @@ class MeshSDFGrid:
             phi = self.phi[base + ti.cast(ti.round(frac), ti.i32)]
             for o in range(8):
                 t = self.tri[base + ti.Vector([o & 1, (o >> 1) & 1, o >> 2])]
-                if t >= 0:
+                if t >= 0 and t != best:
                     d2 = self._distance2(x, t)
                     if d2 < best_d2:
                         best, best_d2 = t, d2
@@ -488,14 +549,15 @@ class MeshSDFGrid:
         while improved and steps < _MAX_WALK:   # strictly decreasing: the cap is only a guard
             improved = False
             steps += 1
-            current = self.faces[best]
+            current = best
             for k in range(3):
-                v = current[k]
+                v = self.faces[current][k]
                 for s in range(self.corner_offsets[v], self.corner_offsets[v + 1]):
                     t = self.corners[s] // 3
-                    d2 = self._distance2(x, t)
-                    if d2 < best_d2:
-                        best, best_d2, improved = t, d2, True
+                    if t != current:
+                        d2 = self._distance2(x, t)
+                        if d2 < best_d2:
+                            best, best_d2, improved = t, d2, True
         normal, closest, bary = x * 0.0, x, x * 0.0
         if best >= 0:
             phi, normal, closest, bary = self._signed(x, best)

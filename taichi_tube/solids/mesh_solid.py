@@ -34,6 +34,19 @@ from taichi_tube.geometry.mesh_sdf import BAND, MeshSDFGrid
 CACHE_VERSION = 1
 
 
+@ti.func
+def _catmull_rom(t, k):
+    """Weight of node k (0..3 for offsets -1, 0, 1, 2) at fraction t of the cell [0, 1]."""
+    w = 0.5 * (t * t * t - t * t)                        # k = 3
+    if k == 0:
+        w = 0.5 * (-t * t * t + 2.0 * t * t - t)
+    elif k == 1:
+        w = 0.5 * (3.0 * t * t * t - 5.0 * t * t + 2.0)
+    elif k == 2:
+        w = 0.5 * (-3.0 * t * t * t + 4.0 * t * t + t)
+    return w
+
+
 def default_cache_dir() -> pathlib.Path:
     return pathlib.Path.home() / ".cache" / "taichi_tube" / "mesh_grids"
 
@@ -55,6 +68,8 @@ class MeshSolid:
         self.container = bool(container)
         self.sign = -1.0 if self.container else 1.0
         self.smooth_distance = bool(smooth_distance)
+        self.smooth = ti.field(ti.i32, ())          # a run-time switch: tools compare both on one grid
+        self.smooth[None] = int(self.smooth_distance)
         self.grid_values = boundary_values == "grid"
         if boundary_values not in ("per_particle", "grid"):
             raise ValueError(f"boundary_values: {boundary_values!r} is not per_particle or grid")
@@ -155,7 +170,7 @@ class MeshSolid:
         normal = self.sign * normal
         if tri >= 0:
             H, K, smooth_normal = self.curvature.interpolate(tri, bary)
-            if ti.static(self.smooth_distance):
+            if self.smooth[None]:
                 # the curvature normal already points into the fluid; so does delta's sign
                 phi = (x - closest).dot(smooth_normal) - self._smooth_offset(tri, bary)
                 normal = smooth_normal
@@ -181,17 +196,11 @@ class MeshSolid:
         rho = 0.0 * x[0]
         grad = x * 0.0
         if inside:
-            w = ti.Matrix.zero(self.sdf.real, 3, 4)
-            for d in ti.static(range(3)):
-                t = frac[d]
-                w[d, 0] = 0.5 * (-t * t * t + 2.0 * t * t - t)
-                w[d, 1] = 0.5 * (3.0 * t * t * t - 5.0 * t * t + 2.0)
-                w[d, 2] = 0.5 * (-3.0 * t * t * t + 4.0 * t * t + t)
-                w[d, 3] = 0.5 * (t * t * t - t * t)
             top = ti.Vector(self.sdf.shape) - 1
-            for o in ti.static(ti.grouped(ti.ndrange(4, 4, 4))):
+            for a, b, c in ti.ndrange(4, 4, 4):
+                o = ti.Vector([a, b, c])
                 node = ti.min(ti.max(base + o - 1, 0), top)
-                weight = w[0, o[0]] * w[1, o[1]] * w[2, o[2]]
+                weight = _catmull_rom(frac[0], a) * _catmull_rom(frac[1], b) * _catmull_rom(frac[2], c)
                 rho += weight * self.node_rho[node]
                 grad += weight * self.node_grad[node]
         return rho, grad
