@@ -324,10 +324,7 @@ class CylinderSolid(_SolidBase):
         return on_axis.min(axis=0) - self.radius, on_axis.max(axis=0) + self.radius
 
 
-class TorusSolid(_SolidBase):
-    shape: Literal["torus"]
-    center: Vec3
-    axis: Direction
+class _TorusRadii(_Model):
     major_radius: float = Field(gt=0)
     minor_radius: float = Field(gt=0)
 
@@ -337,6 +334,12 @@ class TorusSolid(_SolidBase):
             raise _problems(("minor_radius", f"must be < major_radius ({self.minor_radius} >= "
                                              f"{self.major_radius}); a torus cannot self-intersect"))
         return self
+
+
+class TorusSolid(_SolidBase, _TorusRadii):
+    shape: Literal["torus"]
+    center: Vec3
+    axis: Direction
 
     def _make(self, shapes, support_radius):
         return shapes.Torus(center=self.center, axis=self.axis, major_radius=self.major_radius,
@@ -444,18 +447,9 @@ class CylinderMesh(_ProceduralBase):
     sections: Segments = 32
 
 
-class TorusMesh(_ProceduralBase):
+class TorusMesh(_ProceduralBase, _TorusRadii):
     kind: Literal["torus"]
-    major_radius: float = Field(gt=0)
-    minor_radius: float = Field(gt=0)
     sections: SegmentPair = (32, 32)                  # around the axis, around the tube
-
-    @model_validator(mode="after")
-    def _not_self_intersecting(self):
-        if self.minor_radius >= self.major_radius:
-            raise _problems(("minor_radius", f"must be < major_radius ({self.minor_radius} >= "
-                                             f"{self.major_radius}); a torus cannot self-intersect"))
-        return self
 
 
 class BoxMesh(_ProceduralBase):

@@ -15,6 +15,7 @@ import numpy as np
 import trimesh
 
 from taichi_tube import runtime
+from timing import report_timed  # noqa: E402  (tools/timing.py)
 
 
 def meshes():
@@ -47,15 +48,7 @@ def main() -> None:
             out[i] = phi
 
     def timed(label, fn):
-        fn()  # compile + warm up
-        samples = []
-        for _ in range(args.repeats):
-            ti.sync()
-            t0 = time.perf_counter()
-            fn()
-            ti.sync()
-            samples.append((time.perf_counter() - t0) * 1e3)
-        print(f"  {label:<28s} median {np.median(samples):8.3f} ms   min {min(samples):8.3f} ms")
+        report_timed(label, fn, args.repeats, width=28)
 
     spacing = 0.5 * args.h
     band = args.h + spacing

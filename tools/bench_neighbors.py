@@ -7,11 +7,11 @@ Median and min over --repeats calls (the min is the better estimate on a shared 
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 
 from taichi_tube import runtime
+from timing import report_timed  # noqa: E402  (tools/timing.py)
 
 
 def dam_break_block(n: int, radius: float, seed: int = 0):
@@ -51,15 +51,7 @@ def main() -> None:
     grid = NeighborGrid(dmin, dmax, h, args.n)
 
     def timed(label, fn):
-        fn()  # compile + warm up
-        samples = []
-        for _ in range(args.repeats):
-            ti.sync()
-            t0 = time.perf_counter()
-            fn()
-            ti.sync()
-            samples.append((time.perf_counter() - t0) * 1e3)
-        print(f"{label:<26s} median {np.median(samples):7.3f} ms   min {min(samples):7.3f} ms")
+        report_timed(label, fn, args.repeats, width=26)
 
     print(f"{args.n} particles, h={h}, grid {grid.res} = {grid.num_cells} cells, "
           f"arch={args.arch}, {args.precision}, threads={args.threads or 'all'}")
