@@ -77,10 +77,31 @@ def test_grid_cached_values_equal_the_closed_form_at_nodes(sphere_mesh):
     nodes = sdf.lower + sdf.spacing * idx
     rho, cached, _, _, _ = evaluate(sphere_mesh, nodes + 1e-12)
     assert np.max(np.abs(cached - rho)) < 1e-9
-    # between nodes, cubic interpolation of a steep profile on cells of h / 2 (reported by tools/mesh_accuracy.py)
+    # between nodes: cubic Hermite of a steep profile on cells of h / 2 (tools/mesh_accuracy.py reports it)
     points = np.concatenate([directions() * (1.0 + d) for d in D])
     rho, cached, _, _, _ = evaluate(sphere_mesh, points)
-    assert np.max(np.abs(cached - rho)) < 0.1
+    assert np.max(np.abs(cached - rho)) < 0.03
+
+
+def test_grid_cached_gradient_is_the_derivative_of_the_cached_value(sphere_mesh):
+    x0 = directions(4) * (1.0 + 0.37 * H)
+    step = 1e-6
+    n = len(x0)
+    x = ti.Vector.field(3, ti.f64, 7 * n)
+    out = ti.Vector.field(4, ti.f64, 7 * n)
+    shifts = np.concatenate([np.zeros((1, 3)), step * np.eye(3), -step * np.eye(3)])
+    x.from_numpy((x0[None, :, :] + shifts[:, None, :]).reshape(-1, 3))
+
+    @ti.kernel
+    def run():
+        for i in x:
+            rho, grad = sphere_mesh.cached_value(x[i])
+            out[i] = ti.Vector([rho, grad[0], grad[1], grad[2]])
+
+    run()
+    o = out.to_numpy().reshape(7, n, 4)
+    fd = (o[1:4, :, 0] - o[4:7, :, 0]).T / (2 * step)
+    assert np.max(np.abs(fd - o[0, :, 1:])) < 1e-5 * np.max(np.abs(o[0, :, 1:]))
 
 
 def test_container_mesh_sees_the_sphere_from_inside():

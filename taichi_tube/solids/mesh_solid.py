@@ -17,9 +17,9 @@ Points beyond the band get the grid's far value (+-(band + spacing)) so a partic
 deep into the solid is still pushed out.
 
 ``boundary_values: grid`` (the paper's large-scene mode) also caches the Tube Map value and its
-gradient at the grid nodes on each refresh, and particles read them by tricubic (Catmull-Rom)
-interpolation: rho_B curves too much within a cell of h/2 for trilinear interpolation (it errs by
-~0.2 there), as SPlisHSPlasH's maps use cubic elements for the same reason.
+gradient at the grid nodes on each refresh, and particles read them by cubic Hermite interpolation
+(values and gradients at the 8 cell corners): rho_B falls by about 1 over h/2, too steep for
+trilinear (errs by ~0.2 on cells of h/2) or Catmull-Rom (~6e-2) interpolation of values alone.
 """
 import hashlib
 import pathlib
@@ -35,16 +35,36 @@ CACHE_VERSION = 1
 
 
 @ti.func
-def _catmull_rom(t, k):
-    """Weight of node k (0..3 for offsets -1, 0, 1, 2) at fraction t of the cell [0, 1]."""
-    w = 0.5 * (t * t * t - t * t)                        # k = 3
-    if k == 0:
-        w = 0.5 * (-t * t * t + 2.0 * t * t - t)
-    elif k == 1:
-        w = 0.5 * (3.0 * t * t * t - 5.0 * t * t + 2.0)
-    elif k == 2:
-        w = 0.5 * (-3.0 * t * t * t + 4.0 * t * t + t)
-    return w
+def _product(phi, skip_a: ti.template(), skip_b: ti.template()):
+    """The product of phi over the axes other than skip_a and skip_b."""
+    out = 1.0 + 0.0 * phi[0]
+    for e in ti.static(range(3)):
+        if ti.static(e != skip_a and e != skip_b):
+            out *= phi[e]
+    return out
+
+
+@ti.func
+def _hermite(t, corner: ti.template()):
+    """Cubic Hermite bases for the cell corner `corner` (0/1 per axis) at fractions t:
+    (phi, dphi/dt, psi, dpsi/dt) per axis, phi weighting the corner value, psi its slope."""
+    phi = t * 0.0
+    dphi = t * 0.0
+    psi = t * 0.0
+    dpsi = t * 0.0
+    for d in ti.static(range(3)):
+        u = t[d]
+        if ti.static(corner[d] == 0):
+            phi[d] = 2.0 * u * u * u - 3.0 * u * u + 1.0
+            dphi[d] = 6.0 * u * u - 6.0 * u
+            psi[d] = u * u * u - 2.0 * u * u + u
+            dpsi[d] = 3.0 * u * u - 4.0 * u + 1.0
+        else:
+            phi[d] = -2.0 * u * u * u + 3.0 * u * u
+            dphi[d] = -6.0 * u * u + 6.0 * u
+            psi[d] = u * u * u - u * u
+            dpsi[d] = 3.0 * u * u - 2.0 * u
+    return phi, dphi, psi, dpsi
 
 
 def default_cache_dir() -> pathlib.Path:
@@ -191,16 +211,26 @@ class MeshSolid:
 
     @ti.func
     def cached_value(self, x):
-        """(rho_B, grad rho_B) from the node values by tensor Catmull-Rom interpolation (4^3 nodes)."""
+        """(rho_B, grad rho_B) from the node values and gradients by tensor cubic Hermite
+        interpolation over the cell's 8 corners (cross derivatives taken as zero); the gradient is
+        the derivative of that interpolant, so force and density agree."""
         base, frac, inside = self.sdf._cell(x)
         rho = 0.0 * x[0]
         grad = x * 0.0
         if inside:
-            top = ti.Vector(self.sdf.shape) - 1
-            for a, b, c in ti.ndrange(4, 4, 4):
-                o = ti.Vector([a, b, c])
-                node = ti.min(ti.max(base + o - 1, 0), top)
-                weight = _catmull_rom(frac[0], a) * _catmull_rom(frac[1], b) * _catmull_rom(frac[2], c)
-                rho += weight * self.node_rho[node]
-                grad += weight * self.node_grad[node]
+            for o in ti.static(ti.grouped(ti.ndrange(2, 2, 2))):
+                node = base + o
+                value, slope = self.node_rho[node], self.node_grad[node] * self.spacing   # slope per cell
+                phi, dphi, psi, dpsi = _hermite(frac, o)
+                rho += value * phi[0] * phi[1] * phi[2]
+                for g in ti.static(range(3)):
+                    grad[g] += value * dphi[g] * _product(phi, g, g)
+                for d in ti.static(range(3)):
+                    rho += slope[d] * psi[d] * _product(phi, d, d)
+                    for g in ti.static(range(3)):
+                        if ti.static(g == d):
+                            grad[g] += slope[d] * dpsi[d] * _product(phi, d, d)
+                        else:
+                            grad[g] += slope[d] * psi[d] * dphi[g] * _product(phi, d, g)
+            grad /= self.spacing
         return rho, grad
