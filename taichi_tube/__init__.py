@@ -5,7 +5,9 @@ Public API: :func:`load_scene` (YAML -> validated scene), :class:`Simulation` (t
 """
 __version__ = "0.1.0"
 
-from taichi_tube.config import load_scene  # noqa: E402
+from taichi_tube.config import load_scene  # noqa: E402,F401  (public API)
+
+__all__ = ["load_scene", "Simulation", "run"]
 
 
 def __getattr__(name):

@@ -47,6 +47,9 @@ def main(argv=None) -> int:
     try:
         result = run(scene, out_dir=args.out, end_time=args.end_time, steps=args.steps,
                      progress=not args.no_progress)
+    except ConfigError as err:              # found while building the solver (e.g. no fluid left)
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     except SimulationError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1

@@ -9,7 +9,7 @@ import numpy as np
 
 from taichi_tube.boundary import tube
 from taichi_tube.boundary.tube_maps import TubeMapsBoundary
-from taichi_tube.config import PARTICLE_VOLUME_FACTOR
+from taichi_tube.config import PARTICLE_VOLUME_FACTOR, ConfigError
 from taichi_tube.sph.dfsph import DFSPH
 from taichi_tube.sph.neighbors import NeighborGrid
 from taichi_tube.sph.particles import FluidParticles
@@ -64,8 +64,9 @@ def build(scene) -> Parts:
     """Every solver object for ``scene``, in its initial state (Taichi must be initialised)."""
     x, v, left_out = initial_particles(scene)
     if len(x) == 0:
-        raise ValueError(f"fluid: every lattice point of the fluid blocks lies within one particle radius "
-                         f"of a solid; enlarge the blocks or move them off the walls")
+        raise ConfigError(scene.source, [("fluid.blocks", "every lattice point of the fluid blocks lies inside or "
+                                                          "within one particle radius of a solid; enlarge the "
+                                                          "blocks or move them off the walls")])
     h = scene.support_radius
     particles = FluidParticles(len(x), scene.simulation.particle_radius, scene.fluid.density0,
                                volume_factor=PARTICLE_VOLUME_FACTOR)

@@ -2,7 +2,6 @@
 closed form, moving solids queried in their body frame, push-out, and box tanks as six faces."""
 import numpy as np
 import pytest
-import taichi as ti
 
 from taichi_tube import config
 from taichi_tube.boundary import tube

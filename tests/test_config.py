@@ -130,7 +130,7 @@ def test_other_scenes_parse(tmp_path):
 
 def test_particle_counts_match_brute_force_lattice(tmp_path):
     s = load_scene(write(tmp_path, TORUS_POUR))
-    d, r = s.particle_diameter, s.simulation.particle_radius
+    d = s.particle_diameter
     for block, counts in zip(s.fluid.blocks, s.block_particle_counts()):
         for lo, hi, n in zip(block.min, block.max, counts):
             # SPlisHSPlasH's lattice: centres lo + d (1 + i) at least half a diameter inside hi

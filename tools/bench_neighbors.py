@@ -40,7 +40,6 @@ def main() -> None:
     args = ap.parse_args()
 
     runtime.init(arch=args.arch, precision=args.precision, cpu_threads=args.threads)
-    import taichi as ti
     from taichi_tube.sph.neighbors import NeighborGrid
     from taichi_tube.sph.particles import FluidParticles
 

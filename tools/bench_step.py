@@ -119,7 +119,7 @@ def main(argv=None):
     if not splishsplash.available():
         print("SPlisHSPlasH: not installed (pip install pysplishsplash==2.19.0); no comparison")
         return 0
-    print(f"\nSPlisHSPlasH 2.19.0 (OMP_NUM_THREADS=2), same scene:")
+    print("\nSPlisHSPlasH 2.19.0 (OMP_NUM_THREADS=2), same scene:")
     print(f"  {'method':<22}{'particles':>10}{'ms/step':>10}{'ours / theirs':>15}{'map build s':>13}{'iters':>7}")
     for method in args.methods:
         theirs = bench_theirs(args.radius, args.steps, method, args.repeats, args.cache)

@@ -63,7 +63,7 @@ def main(argv=None):
             next_report += args.every
     print(f"\nover {sim.time:.2f} s: max density error {100 * worst:.3f} %, deepest particle phi = {deepest / h:+.3f} h, "
           f"{sim.counters['pushed_out']} pushed out, particles {sim.particles.num_active} of {n0}")
-    print(f"density error by neighbourhood, last half of the run:")
+    print("density error by neighbourhood, last half of the run:")
     for k, name in CLASSES.items():
         values = np.concatenate(by_class[k]) if by_class[k] else np.array([])
         if values.size:
