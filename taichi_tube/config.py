@@ -31,12 +31,12 @@ from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Fi
                       ValidationError, ValidationInfo, field_validator, model_validator)
 from pydantic_core import PydanticCustomError
 
-# Particle volume V = factor (2r)^3, m = rho0 V. SPlisHSPlasH (FluidModel::initMasses) uses 0.8,
-# "to prevent pressure at the beginning". We use 1.0: on the initial lattice (spacing 2r, h = 4r)
-# the cubic-spline sum is sum_j (2r)^3 W_ij = 0.999, so 1.0 starts the fluid at rest density,
-# consistent with the implicit boundary, whose rho_B counts the solid as fluid at rho0. With 0.8
-# the interior starts at 0.8 rho0 while particles at a wall see the full wall contribution:
-# 1.12 rho0 at a face, 1.8 rho0 in a corner (measured), and a hydrostatic column does not stay at rest.
+# Particle volume V = factor (2r)^3, m = rho0 V. 1.0 as in SPlisHSPlasH 2.19 (2.16 used 0.8, "to
+# prevent pressure at the beginning"): on the initial lattice (spacing 2r, h = 4r) the cubic-spline
+# sum is sum_j (2r)^3 W_ij = 0.9997, so the fluid starts at rest density, consistent with the
+# implicit boundary, whose rho_B counts the solid as fluid at rho0. With 0.8 the interior starts at
+# 0.8 rho0 while particles at a wall see the full wall contribution (1.12 rho0 at a face, 1.8 rho0
+# in a corner, measured) and a column at rest does not stay at rest.
 PARTICLE_VOLUME_FACTOR = 1.0
 SUPPORT_RADIUS_FACTOR = 4.0              # DESIGN.md: h = 4 r (cubic spline support radius)
 INSIDE_CHECK_SAMPLES = 5                 # lattice points per axis tested against a solid's SDF

@@ -252,8 +252,8 @@ def test_overflow_names_max_neighbors_and_needed_count(particles):
 
 
 def test_particles_io_and_mass(particles):
-    # SPlisHSPlasH: V = 0.8 (2r)^3, m = rho0 V
-    assert particles.mass == pytest.approx(1000.0 * 0.8 * (2.0 * H / 4) ** 3, rel=1e-15)
+    # SPlisHSPlasH 2.19: V = (2r)^3, m = rho0 V
+    assert particles.mass == pytest.approx(1000.0 * (2.0 * H / 4) ** 3, rel=1e-15)
     x = make_points(6)[:50]
     v = -x
     load(particles, x, v)

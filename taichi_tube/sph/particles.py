@@ -8,10 +8,9 @@ int so that kernels read the current count at run time (emitters can grow it wit
 recompile, and a Python attribute read inside a kernel would be frozen at compile time);
 :attr:`FluidParticles.num_active` reads it on the host.
 
-Mass is one number for all particles. SPlisHSPlasH (``FluidModel::initMasses``) uses the
-volume ``V = 0.8 * (2 r)^3`` per particle, "slightly reduced to prevent pressure at the
-beginning of the simulation", and ``m = V * rho0``; ``volume_factor`` (default 0.8) is that
-0.8.
+Mass is one number for all particles: m = rho0 * V with V = volume_factor * (2 r)^3. The
+default 1.0 is SPlisHSPlasH 2.19's choice (older versions used 0.8); on the initial lattice it puts
+the fluid at rest density (see config.PARTICLE_VOLUME_FACTOR, the scenes' single source).
 """
 import numpy as np
 import taichi as ti
@@ -40,7 +39,7 @@ class FluidParticles:
     """
 
     def __init__(self, n_max: int, particle_radius: float, rho0: float = 1000.0,
-                 volume_factor: float = 0.8):
+                 volume_factor: float = 1.0):
         if int(n_max) != n_max or n_max < 1:
             raise ValueError(f"n_max: must be a positive integer, got {n_max!r}")
         if not particle_radius > 0.0:
@@ -48,7 +47,7 @@ class FluidParticles:
         if not rho0 > 0.0:
             raise ValueError(f"rho0: must be > 0, got {rho0!r}")
         if not volume_factor > 0.0:
-            raise ValueError(f"volume_factor: must be > 0 (SPlisHSPlasH uses 0.8), got {volume_factor!r}")
+            raise ValueError(f"volume_factor: must be > 0 (SPlisHSPlasH 2.19 uses 1.0), got {volume_factor!r}")
         self.n_max = int(n_max)
         self.particle_radius = float(particle_radius)
         self.rho0 = float(rho0)
