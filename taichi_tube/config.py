@@ -570,6 +570,9 @@ class BoundaryConfig(_Model):
     order: Literal[0, 1, 2] = 2
     curvature_threshold: float = Field(1.0, gt=0)     # drop orders > 0 where |kappa|_max h exceeds it
     factor: float = Field(5.0, gt=0)                  # gamma(s) = 1 - factor s / h (DESIGN.md)
+    # Where gamma's ramp (width h/factor) sits: 0 in the fluid beyond the surface (SPlisHSPlasH), 1 inside
+    # the solid, the effective wall on the surface (boundary/tube.py: shrunk_surface).
+    wall_offset: float = Field(0.0, ge=0, le=2)
     # Box containers become their six faces as planes (solids/solid_set.py: entries_of).
     sharp_solids: Literal["planes"] = "planes"
 

@@ -74,9 +74,10 @@ def build(scene) -> Parts:
     lo, hi = scene.domain_bounds()
     grid = NeighborGrid(lo, hi, h, len(x), max_neighbors=MAX_NEIGHBORS)
     b = scene.boundary
-    solids = SolidSet(scene.solids, h, evaluate=tube.tube_func(b.order, float(b.factor), float(b.curvature_threshold)))
+    solids = SolidSet(scene.solids, h, evaluate=tube.tube_func(b.order, float(b.factor), float(b.curvature_threshold),
+                                                                  float(b.wall_offset)))
     boundary = TubeMapsBoundary(particles, solids, h, order=b.order, curvature_threshold=b.curvature_threshold,
-                                factor=b.factor)
+                                factor=b.factor, wall_offset=b.wall_offset)
     solver = DFSPH(particles, grid, boundary, scene.simulation.solver)
     skipped = list(solids.mesh_log)
     if left_out:

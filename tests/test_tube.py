@@ -143,3 +143,38 @@ def test_generated_tables_are_up_to_date():
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     assert module.main(["--check"]) == 0
+
+
+@pytest.mark.parametrize("shape,container", [("sphere", False), ("sphere", True), ("cylinder", False),
+                                             ("cylinder", True)])
+def test_wall_offset_is_eq8_for_the_solid_shrunk_by_delta(shape, container):
+    """wall_offset w evaluates Eq. 8 for the solid shrunk by delta = w h / factor: against the ground
+    truth of that smaller solid (a larger cavity for a container) at d + delta, as accurate as the
+    unshifted closed form is against its own solid; and far from what the unshifted form gives."""
+    h, R = H_SUPPORT, 0.1 / 0.15
+    d = D_OVER_H * h
+    exact_of = {"sphere": gt.rho_b_sphere, "cylinder": gt.rho_b_cylinder}[shape]
+    curvature = {"sphere": gt.foot_curvature_sphere, "cylinder": gt.foot_curvature_cylinder}[shape]
+    H, K = curvature(R, container)
+    for w in (0.5, 1.0):
+        delta = w * h / 5.0
+        R_shifted = R + delta if container else R - delta
+        exact = exact_of(d + delta, R_shifted, h, container=container)
+        shifted = tube.rho_b(d, H, K, h, wall_offset=w)
+        assert np.max(np.abs(shifted - exact)) <= 5e-4
+        assert np.max(np.abs(tube.rho_b(d, H, K, h) - exact)) >= 0.05      # the shift is not a no-op
+    # the Taichi twin applies the same shift
+    fn = tube.tube_func(2, 5.0, None, 1.0)
+    out = ti.ndarray(ti.f64, (len(d), 2))
+
+    @ti.kernel
+    def run(n: ti.i32, dd: ti.types.ndarray(), o: ti.types.ndarray()):
+        for i in range(n):
+            o[i, 0], o[i, 1] = fn(dd[i], H, K, h)
+
+    dd = ti.ndarray(ti.f64, len(d))
+    dd.from_numpy(d)
+    run(len(d), dd, out)
+    rho, slope = tube.rho_b_and_derivative(d, H, K, h, wall_offset=1.0)
+    np.testing.assert_allclose(out.to_numpy()[:, 0], rho, atol=1e-12)
+    np.testing.assert_allclose(out.to_numpy()[:, 1], slope, atol=1e-9)

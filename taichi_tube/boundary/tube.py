@@ -12,6 +12,13 @@ Orders (all in DESIGN.md's curvature convention, solid sphere seen from the flui
   2        the full second-order expansion (default),
   "paper"  Appendix C exactly as printed (lambda_B = 1), kept to show why it is not used.
 A curvature threshold (paper section 6) falls back to order 0 where |kappa|_max h exceeds it.
+
+Where the wall sits (``wall_offset``, w): gamma's ramp spans h/factor. With w = 0 (SPlisHSPlasH
+2.19) it lies in the fluid, beyond the surface, and the fluid meets a solid h/factor (0.8 r) larger
+than the real one: a submerged body is pushed up as if it were that much larger. w shifts the ramp
+w h/factor into the solid, i.e. Eq. 8 is evaluated for the solid shrunk by delta = w h/factor
+(:func:`shrunk_surface`: the parallel surface at depth delta, exact for any smooth surface), so
+w = 1 puts the end of the ramp, the effective wall, on the surface.
 """
 
 import functools
@@ -24,6 +31,7 @@ from taichi_tube.boundary.tube_tables import TABLES
 ORDERS = (0, 1, 2, "paper")
 N_PIECES = 5
 _PIECE_UPPER = (-1.0, -0.5, 0.0, 0.5, 1.0)     # upper y-knot of each piece
+_MIN_JACOBIAN = 1.0e-3                         # shrunk_surface: clamp of (1 - k1 delta)(1 - k2 delta)
 
 
 def _check_order(order):
@@ -51,10 +59,24 @@ def _kappa_max_h(Hh, Kh2):
     return np.abs(Hh) + np.sqrt(np.maximum(Hh * Hh - Kh2, 0.0))
 
 
-def rho_b_and_derivative(d, H, K, h, order=2, factor=5.0, curvature_threshold=None):
+def shrunk_surface(d, H, K, delta):
+    """(d + delta, H', K'): the parallel surface at depth delta inside the solid, seen from a point
+    at distance d of the surface. Principal curvatures k_i become k_i / (1 - k_i delta), so with
+    J = (1 - k_1 delta)(1 - k_2 delta) = 1 - 2 H delta + K delta^2: H' = (H - K delta) / J and
+    K' = K / J (a solid sphere R: 1/(R - delta); a spherical container: -1/(R + delta)). J is
+    clamped at a small positive value where a curvature radius is below delta; the curvature
+    threshold then falls back to the planar order."""
+    d, H, K = (np.asarray(v, np.float64) for v in (d, H, K))
+    J = np.maximum(1.0 - 2.0 * H * delta + K * delta * delta, _MIN_JACOBIAN)
+    return d + delta, (H - K * delta) / J, K / J
+
+
+def rho_b_and_derivative(d, H, K, h, order=2, factor=5.0, curvature_threshold=None, wall_offset=0.0):
     """(rho_B, d rho_B / d d) for broadcastable arrays d, H, K (numpy twin of the Taichi function)."""
     table = coefficient_table(order, float(factor))
     d, H, K = np.broadcast_arrays(np.asarray(d, np.float64), np.asarray(H, np.float64), np.asarray(K, np.float64))
+    if wall_offset:
+        d, H, K = shrunk_surface(d, H, K, wall_offset * h / factor)
     y = d / h - 1.0 / factor
     Hh, Kh2 = H * h, K * h * h
     if curvature_threshold is not None:
@@ -74,20 +96,20 @@ def rho_b_and_derivative(d, H, K, h, order=2, factor=5.0, curvature_threshold=No
     return rho, drho
 
 
-def rho_b(d, H, K, h, order=2, factor=5.0) -> np.ndarray:
+def rho_b(d, H, K, h, order=2, factor=5.0, wall_offset=0.0) -> np.ndarray:
     """Dimensionless boundary density of Eq. 8 in closed form (numpy).
 
     d: signed distance (> 0 in the fluid), H, K: mean and Gaussian curvature at the closest point
     seen from the fluid (solid sphere: H = +1/R), h: kernel support radius; broadcastable arrays.
     """
-    return rho_b_and_derivative(d, H, K, h, order=order, factor=factor)[0]
+    return rho_b_and_derivative(d, H, K, h, order=order, factor=factor, wall_offset=wall_offset)[0]
 
 
 @functools.lru_cache(maxsize=None)
-def tube_func(order=2, factor=5.0, curvature_threshold=None):
+def tube_func(order=2, factor=5.0, curvature_threshold=None, wall_offset=0.0):
     """A ``@ti.func (d, H, K, h) -> (rho_B, d rho_B/d d)`` with the coefficients compiled in.
 
-    One function object per (order, factor, threshold), so kernels that call it compile once.
+    One function object per (order, factor, threshold, wall offset), so kernels that call it compile once.
     Coefficients are Python floats, so they take the session's default float type (f32 or f64).
     """
     table = coefficient_table(order, float(factor))
@@ -97,6 +119,7 @@ def tube_func(order=2, factor=5.0, curvature_threshold=None):
     inv_factor = 1.0 / float(factor)
     use_threshold = curvature_threshold is not None
     threshold = float(curvature_threshold) if use_threshold else 0.0
+    shift = float(wall_offset) * inv_factor          # delta / h
 
     @ti.func
     def horner(y, c: ti.template()):
@@ -112,6 +135,10 @@ def tube_func(order=2, factor=5.0, curvature_threshold=None):
         y = d / h - inv_factor
         Hh = H * h
         Kh2 = K * h * h
+        if ti.static(shift != 0.0):                  # the solid shrunk by delta (shrunk_surface)
+            J = ti.max(1.0 - 2.0 * Hh * shift + Kh2 * shift * shift, _MIN_JACOBIAN)
+            y += shift
+            Hh, Kh2 = (Hh - Kh2 * shift) / J, Kh2 / J
         if ti.static(use_threshold):
             kmax = ti.abs(Hh) + ti.sqrt(ti.max(Hh * Hh - Kh2, 0.0))
             if kmax > threshold:

@@ -21,14 +21,17 @@ class TubeMapsBoundary(BoundaryMethod):
 
     name = "tube_maps"
 
-    def __init__(self, particles, solids, support_radius, order=2, curvature_threshold=1.0, factor=5.0):
+    def __init__(self, particles, solids, support_radius, order=2, curvature_threshold=1.0, factor=5.0,
+                 wall_offset=0.0):
         super().__init__(particles, solids, support_radius)
         self.order = order
-        self.evaluate = tube.tube_func(order, float(factor), float(curvature_threshold))
+        self.evaluate = tube.tube_func(order, float(factor), float(curvature_threshold), float(wall_offset))
         self.has_edges = solids.num_edges > 0
-        # rho_B and the edge correction C vanish beyond h (1 + 1/factor): the kernel ball then
-        # misses the wall's gamma ramp, which reaches h / factor into the fluid.
-        self.reach = self.h * (1.0 + 1.0 / float(factor))
+        # The wall shifted into the solid by delta (boundary/tube.py: shrunk_surface); rho_B and the
+        # edge correction C vanish beyond h (1 + 1/factor) - delta: the kernel ball then misses the
+        # wall's gamma ramp, which reaches h / factor - delta into the fluid.
+        self.delta = self.h * float(wall_offset) / float(factor)
+        self.reach = self.h * (1.0 + 1.0 / float(factor)) - self.delta
         self.edges = EdgeCorrection(float(factor)) if self.has_edges else None
 
     def update(self) -> None:
@@ -73,7 +76,8 @@ class TubeMapsBoundary(BoundaryMethod):
                     phi_a, n_a, _, _, _, _, vb_a = self.solids.query(pair[0], x)
                     phi_b, n_b, _, _, _, _, vb_b = self.solids.query(pair[1], x)
                     if phi_a < self.reach and phi_b < self.reach:
-                        c, dc_da, dc_db = self.edges.value_and_gradient(phi_a, phi_b, self.h)
+                        c, dc_da, dc_db = self.edges.value_and_gradient(phi_a + self.delta, phi_b + self.delta,
+                                                                         self.h)
                         rho_b -= c
                         grad -= dc_da * n_a + dc_db * n_b
                         vb_dot_grad -= dc_da * vb_a.dot(n_a) + dc_db * vb_b.dot(n_b)
