@@ -36,7 +36,8 @@ class _Exporter:
         self.solids = []
         if cfg.write_solids:
             self.extent = float(np.max(np.subtract(*sim.scene.domain_bounds()[::-1])))
-            moving = sim.parts.solids.moving
+            motions = sim.parts.motions
+            moving = motions.moving if motions is not None else [False] * sim.parts.solids.num_solids
             self.solids = [(out.mesh_series(f"solid_{c.name}"), moving[k])
                            for k, c in enumerate(sim.parts.solids.configs)]
         self.frames = 0
@@ -49,7 +50,7 @@ class _Exporter:
         data = sim.particles.to_numpy(names)
         self.fluid.write_frame(sim.time, data.pop("x"), {f: data[EXPORT_NAMES[f]] for f in self.fields})
         if self.solids:
-            meshes = sim.parts.solids.surface_meshes(sim.time, self.extent)
+            meshes = sim.parts.solids.surface_meshes(self.extent)
             for (writer, moving), (name, vertices, faces) in zip(self.solids, meshes):
                 if moving or self.frames == 0:
                     writer.write_frame(sim.time, vertices, faces)

@@ -8,12 +8,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from taichi_tube.boundary import tube
-from taichi_tube.boundary.tube_maps import TubeMapsBoundary
+from taichi_tube.boundary.base import BoundaryMethod
+from taichi_tube.boundary.factory import make_boundary
 from taichi_tube.config import PARTICLE_VOLUME_FACTOR, ConfigError
 from taichi_tube.sph.dfsph import DFSPH
 from taichi_tube.sph.neighbors import NeighborGrid
 from taichi_tube.sph.particles import FluidParticles
 from taichi_tube.sph.viscosity import XSPH
+from taichi_tube.solids.animated import PrescribedMotions
+from taichi_tube.solids.coupling import Coupler
 from taichi_tube.solids.solid_set import SolidSet
 
 MAX_NEIGHBORS = 96
@@ -24,7 +27,9 @@ class Parts:
     particles: FluidParticles
     grid: NeighborGrid
     solids: SolidSet
-    boundary: TubeMapsBoundary
+    motions: object              # PrescribedMotions, or None when every solid is static
+    boundary: BoundaryMethod
+    coupler: Coupler
     solver: DFSPH
     viscosity: object            # XSPH or None
     skipped: list = field(default_factory=list)
@@ -76,15 +81,17 @@ def build(scene) -> Parts:
     b = scene.boundary
     solids = SolidSet(scene.solids, h, evaluate=tube.tube_func(b.order, float(b.factor), float(b.curvature_threshold),
                                                                   float(b.wall_offset)))
-    boundary = TubeMapsBoundary(particles, solids, h, order=b.order, curvature_threshold=b.curvature_threshold,
-                                factor=b.factor, wall_offset=b.wall_offset)
+    motions = PrescribedMotions(scene.solids)
+    motions.advance(solids, 0.0, every=True)
+    boundary = make_boundary(b, particles, solids, h)
     solver = DFSPH(particles, grid, boundary, scene.simulation.solver)
     skipped = list(solids.mesh_log)
     if left_out:
         skipped.append(f"fluid: {left_out} lattice points within one particle radius of a solid were not created")
-    if solids.num_entries == 0:
+    if solids.num_solids == 0:
         skipped.append("boundary: the scene has no solids")
-    if not solids.any_moving:
+    if not motions.any_moving:
+        motions = None
         skipped.append("solid motion: every solid is static, poses set once")
     visc = scene.simulation.viscosity
     viscosity = None
@@ -94,4 +101,4 @@ def build(scene) -> Parts:
         skipped.append("viscosity: none")
     if not scene.simulation.solver.divergence_solver:
         skipped.append("divergence solver: disabled in the scene")
-    return Parts(particles, grid, solids, boundary, solver, viscosity, skipped)
+    return Parts(particles, grid, solids, motions, boundary, Coupler(boundary, solids), solver, viscosity, skipped)

@@ -10,7 +10,8 @@ One step (DESIGN.md "The data that flows through one step"):
   pressure   constant-density solve (warm-started)
   advect     x += dt v, push particles found inside a solid back out
   check      max speed (CFL step size for the next step) and non-finite values
-Forces on solids are summed only on request (:meth:`Simulation.solid_forces`).
+Forces on solids are summed (solids/coupling.py) only on request (:meth:`Simulation.solid_forces`):
+no solid moves in response to them yet.
 """
 import time
 from collections import defaultdict
@@ -35,6 +36,7 @@ class Simulation:
         self.steps = 0
         ts = scene.simulation.time_step
         self.dt = ts.initial
+        self.last_dt = ts.initial      # the step size of the last step taken (pressure export)
         self.timings = defaultdict(float)
         self.counters = defaultdict(int)
         self.max_speed = 0.0
@@ -94,13 +96,14 @@ class Simulation:
         dt = self.dt
         speed = self._one_step(dt)
         self.max_speed = speed
+        self.last_dt = dt
         self.dt = self._next_dt(speed)
         return dt
 
     def _one_step(self, dt):
         parts = self.parts
-        if parts.solids.any_moving:
-            self._phase("solids", parts.solids.advance, self.time)
+        if parts.motions is not None:
+            self._phase("solids", parts.motions.advance, parts.solids, self.time)
         self._phase("neighbors", self._neighbors)
         self._phase("boundary", parts.boundary.update)
         self._phase("density", parts.solver.compute_density_and_factor)
@@ -128,13 +131,17 @@ class Simulation:
         return min(ts.max, max(ts.min, ts.cfl * self.scene.particle_diameter / speed))
 
     def solid_forces(self):
-        """(force, torque) arrays of shape (num_solids, 3) the fluid exerted during the last step."""
-        self.parts.boundary.collect_reactions()
-        return self.parts.solids.force.to_numpy(), self.parts.solids.torque.to_numpy()
+        """(force, torque about each solid's origin) arrays of shape (num_solids, 3) the fluid
+        exerted during the last step."""
+        self.parts.coupler.collect()
+        n = self.parts.solids.num_solids
+        return self.parts.solids.force.to_numpy()[:n], self.parts.solids.torque.to_numpy()[:n]
 
     # ------------------------------------------------------------------ state for export
     def pressure_for_export(self):
-        self.parts.solver.compute_pressure(self.dt)
+        """Pressure of the last step: its stiffness K = kappa dt^2 divided by that step's dt^2
+        (not the next step's, which adaptive stepping has already changed)."""
+        self.parts.solver.compute_pressure(self.last_dt)
 
     def summary(self) -> dict:
         steps = max(self.steps, 1)

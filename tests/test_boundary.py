@@ -5,10 +5,11 @@ import pytest
 
 from taichi_tube import config
 from taichi_tube.boundary import tube
+from taichi_tube.boundary.tank_faces import box_tank_faces
 from taichi_tube.boundary.tube_maps import TubeMapsBoundary
 from taichi_tube.geometry import shapes
-from taichi_tube.solids.animated import PrescribedMotion
-from taichi_tube.solids.solid_set import SolidSet, entries_of
+from taichi_tube.solids.animated import PrescribedMotion, PrescribedMotions
+from taichi_tube.solids.solid_set import SolidSet
 from taichi_tube.sph.particles import FluidParticles
 
 R = 0.0125
@@ -29,18 +30,19 @@ def moving_sphere():
                    motion={"type": "translate", "velocity": [0.5, 0.0, -0.25]})
     particles = FluidParticles(N, R)
     solids = SolidSet([sphere], H)
-    return particles, solids, TubeMapsBoundary(particles, solids, H, order=2, curvature_threshold=1.0)
+    return particles, solids, PrescribedMotions([sphere]), TubeMapsBoundary(particles, solids, H, order=2,
+                                                                            curvature_threshold=1.0)
 
 
 def test_moving_sphere_values_match_the_closed_form_in_the_body_frame(moving_sphere, rng):
-    particles, solids, boundary = moving_sphere
+    particles, solids, motions, boundary = moving_sphere
     t = 0.3
     center = np.array([0.5, 0.0, -0.25]) * t
     directions = rng.normal(size=(N, 3))
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     d = rng.uniform(-0.3, 1.1, N) * H
     particles.from_numpy(center + (0.2 + d)[:, None] * directions)
-    solids.advance(t)
+    motions.advance(solids, t)
     boundary.update()
     rho, slope = tube.rho_b_and_derivative(d, 1 / 0.2, 1 / 0.2 ** 2, H, curvature_threshold=1.0)
     out = particles.to_numpy(["rho_b", "grad_rho_b"])
@@ -51,12 +53,17 @@ def test_moving_sphere_values_match_the_closed_form_in_the_body_frame(moving_sph
     vb = boundary.vb_dot_grad.to_numpy()[:N]
     expected = (np.where(near, slope, 0.0)[:, None] * directions) @ np.array([0.5, 0.0, -0.25])
     assert np.max(np.abs(vb - expected)) < 1e-8
-    assert (boundary.solid.to_numpy()[:N] == np.where(near, 0, -1)).all()
+    # one contact per particle within reach, on the sphere, acting at the closest surface point
+    count = boundary.contact_count.to_numpy()[:N]
+    assert (count == near).all()
+    assert (boundary.contact_solid.to_numpy()[:N, 0][near] == 0).all()
+    points = boundary.contact_point.to_numpy()[:N, 0][near]
+    assert points == pytest.approx(center + 0.2 * directions[near], abs=1e-10)
 
 
 def test_push_out_moves_particles_inside_a_solid_to_the_fluid_side(moving_sphere):
-    particles, solids, boundary = moving_sphere
-    solids.advance(0.0)
+    particles, solids, motions, boundary = moving_sphere
+    motions.advance(solids, 0.0)
     x = np.array([[0.05, 0.0, 0.0], [0.0, 0.19, 0.0], [0.0, 0.0, 0.5]])
     particles.from_numpy(x, np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, -1.0, 0.0]]))
     assert boundary.push_out() == 2
@@ -98,14 +105,17 @@ def test_keyframe_velocity_matches_finite_differences():
 
 def test_box_container_is_six_inward_faces():
     tank = solid(particle=(1.0, 0.5, 0.25), name="tank", shape="box", center=[1.0, 0.5, 0.25], half_extents=[1.0, 0.5, 0.25], container=True)
-    faces = entries_of(tank, H)
+    box = tank.build_shape()
+    faces = box_tank_faces(box)
     assert len(faces) == 6 and all(isinstance(f, shapes.Plane) for f in faces)
     inside = np.array([[0.3, 0.2, 0.1], [1.9, 0.9, 0.2]])
-    box = tank.build_shape()
     # every face is a wall with the fluid on the inside; the nearest one is the box's own SDF
     assert np.min([f.phi(inside) for f in faces], axis=0) == pytest.approx(box.phi(inside))
-    obstacle = solid(name="crate", shape="box", center=[0, 0, 0], half_extents=[0.1, 0.1, 0.1])
-    assert len(entries_of(obstacle, H)) == 1
+    # Tube Maps' pieces: the tank's six faces and 12 concave edges; a box obstacle is one piece
+    obstacle = solid(name="crate", shape="box", center=[3, 3, 3], half_extents=[0.1, 0.1, 0.1])
+    boundary = TubeMapsBoundary(FluidParticles(1, R), SolidSet([tank, obstacle], H), H)
+    assert boundary.num_pieces == 7 and boundary.num_edges == 12
+    assert list(boundary.piece_solid.to_numpy()) == [0] * 6 + [1]
 
 
 def test_box_tank_edges_subtract_the_concave_edge_correction():
@@ -128,4 +138,4 @@ def test_box_tank_edges_subtract_the_concave_edge_correction():
     slope_b = tube.rho_b_and_derivative(b, 0, 0, H)[1] - dc_db
     assert out["grad_rho_b"][:, 0] == pytest.approx(slope_a, abs=1e-7)   # inward normal of x = 0 is +x
     assert out["grad_rho_b"][:, 1] == pytest.approx(slope_b, abs=1e-7)
-    assert c[3] == 0.0 and solids.num_edges == 12
+    assert c[3] == 0.0 and boundary.num_edges == 12

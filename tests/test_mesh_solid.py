@@ -151,6 +151,7 @@ def test_mesh_scene_runs_end_to_end_and_exports_the_solid(tmp_path):
 
 
 def test_moving_mesh_is_queried_in_its_body_frame_and_cached_on_disk(tmp_path):
+    from taichi_tube.solids.animated import PrescribedMotions
     from taichi_tube.solids.solid_set import SolidSet
     motion = "    motion: {type: translate, velocity: [0.5, 0.0, 0.0]}"
     scene = config.load_scene(mesh_scene(tmp_path, motion))
@@ -161,8 +162,7 @@ def test_moving_mesh_is_queried_in_its_body_frame_and_cached_on_disk(tmp_path):
     assert "loaded from the disk cache" in again.mesh_log[0]
     assert np.array_equal(again.meshes[0].sdf.phi.to_numpy(), solids.meshes[0].sdf.phi.to_numpy())
     t = 0.4
-    again.advance(t)
-    entry = again.mesh_entry[0]
+    PrescribedMotions(scene.solids).advance(again, t)
     x = np.array([[0.2 + 0.17, 0.0, 0.0], [0.2, 0.18, 0.0]])      # the ball's centre moved to x = 0.2
     field = ti.Vector.field(3, ti.f64, 2)
     out = ti.Vector.field(5, ti.f64, 2)
@@ -171,8 +171,8 @@ def test_moving_mesh_is_queried_in_its_body_frame_and_cached_on_disk(tmp_path):
     @ti.kernel
     def run():
         for i in field:
-            phi, normal, closest, Hc, Kc, sharp, vb = again.query(entry, field[i])
-            out[i] = ti.Vector([phi, normal[0], normal[1], Hc, vb[0]])
+            s = again.query(1, field[i])                       # solid 1: the ball
+            out[i] = ti.Vector([s.phi, s.normal[0], s.normal[1], s.H, s.velocity[0]])
 
     run()
     o = out.to_numpy()

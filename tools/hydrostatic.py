@@ -35,10 +35,12 @@ def main(argv=None):
     scene = load_scene(args.scene, args.set)
     runtime.init(arch=scene.simulation.arch, precision=scene.simulation.precision)
     from taichi_tube.sim import Simulation
-    from taichi_tube.solids.solid_set import entries_of
+    from taichi_tube.boundary.tank_faces import box_tank_faces
+    from taichi_tube.geometry.shapes import Box
 
     h, rho0 = scene.support_radius, scene.fluid.density0
-    entries = [e for s in scene.solids for e in entries_of(s, h)]
+    shapes_ = [s.build_shape(h) for s in scene.solids]
+    entries = [e for s in shapes_ for e in (box_tank_faces(s) if isinstance(s, Box) and s.container else [s])]
     sim = Simulation(scene)
     n0 = sim.particles.num_active
     print(f"{scene.name}: {n0} particles, h = {h:g} m, {len(entries)} solid entries, "

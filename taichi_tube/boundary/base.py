@@ -4,22 +4,33 @@ maps and boundary particles later), so the fluid solver never knows which one it
 After :meth:`BoundaryMethod.update`, for every fluid particle i:
   particles.rho_b[i]       dimensionless boundary density (enters rho as rho0 * rho_b)
   particles.grad_rho_b[i]  its gradient with respect to x_i [1/m]
-  vb_dot_grad[i]           sum over solids of v_solid . grad rho_B,solid [1/s] (moving walls)
-  closest[i], solid[i]     closest boundary point and the solid it belongs to (-1: none within h)
-The fluid solver adds to ``reaction[i]`` the force particle i exerts on the boundary during the
-step (``update`` zeroes it); :meth:`collect_reactions` sums them into force and torque per solid
-(``solids.force/torque``) when someone needs them (export now, two-way coupling later).
+  vb_dot_grad[i]           sum over contributions of v_solid . grad rho_B,c [1/s] (moving walls)
+  contacts of i            one per surface piece within reach (k < contact_count[i]):
+                           contact_solid[i, k]  the solid it belongs to,
+                           contact_grad[i, k]   its share of grad rho_B (the shares sum to grad_rho_b[i]),
+                           contact_point[i, k]  where its force acts: x_i - phi n, on the line of action
+                                                through x_i, so each action/reaction pair has no torque,
+                           contact_tri/bary     the mesh feature it came from (-1 for analytic shapes).
+The fluid solver adds m_i kappa_i to ``pressure_weight[i]`` each time it applies the boundary's
+pressure acceleration -kappa_i grad rho_B,i (``update`` zeroes it): over a step particle i pushes
+contribution c with the force pressure_weight[i] * contact_grad[i, c], and the boundary pushes the
+particle back with minus their sum. solids/coupling.py turns contacts into forces and torques.
 """
 import taichi as ti
 
 from taichi_tube import runtime
 
 PUSH_OUT_DEPTH = 0.1       # x particle radius: where a particle found inside a solid is put back
+MAX_CONTACTS = 8           # surface pieces per particle (a tank corner: 3 faces; + obstacles)
+
+
+class ContactOverflowError(RuntimeError):
+    """More surface pieces within reach of one particle than MAX_CONTACTS."""
 
 
 @ti.data_oriented
 class BoundaryMethod:
-    """Per-particle boundary state and the operations shared by all methods."""
+    """Per-particle boundary state, contacts, push-out: what all methods share."""
 
     name = "abstract"
 
@@ -30,20 +41,76 @@ class BoundaryMethod:
         real = runtime.real()
         n = particles.n_max
         self.vb_dot_grad = ti.field(real, n)
-        self.reaction = ti.Vector.field(3, real, n)
-        self.closest = ti.Vector.field(3, real, n)
-        self.solid = ti.field(ti.i32, n)
+        self.pressure_weight = ti.field(real, n)        # sum of m kappa over the step [kg]
+        self.contact_count = ti.field(ti.i32, n)
+        self.contact_solid = ti.field(ti.i32, (n, MAX_CONTACTS))
+        self.contact_entry = ti.field(ti.i32, (n, MAX_CONTACTS))   # the method's own piece id
+        self.contact_grad = ti.Vector.field(3, real, (n, MAX_CONTACTS))
+        self.contact_point = ti.Vector.field(3, real, (n, MAX_CONTACTS))
+        self.contact_tri = ti.field(ti.i32, (n, MAX_CONTACTS))
+        self.contact_bary = ti.Vector.field(3, real, (n, MAX_CONTACTS))
         self.pushed_out = ti.field(ti.i32, ())
-        self.near_boundary = ti.field(ti.i32, ())        # particles with some solid within h
+        self.near_boundary = ti.field(ti.i32, ())        # particles with some contact
+        self.overflow = ti.field(ti.i32, ())             # contacts dropped for lack of slots
 
+    # ------------------------------------------------------------------ the method's job
     def update(self) -> None:
-        """Fill rho_b, grad_rho_b, vb_dot_grad, closest and solid for the current positions."""
+        """Fill rho_b, grad_rho_b, vb_dot_grad and the contacts for the current positions."""
+        self.near_boundary[None] = 0
+        self.overflow[None] = 0
+        self._update()
+        if self.overflow[None]:
+            raise ContactOverflowError(
+                f"boundary: {self.overflow[None]} contact(s) found no slot: some particle is within reach of more "
+                f"than {MAX_CONTACTS} surface pieces (solids overlapping or packed closer than the support radius "
+                f"{self.h:.4g} m); move the solids apart")
+
+    def _update(self):
         raise NotImplementedError
 
+    # ------------------------------------------------------------------ helpers for methods (ti.func)
+    @ti.func
+    def _begin(self, i):
+        """Start particle i's boundary state: no contacts, no pressure weight yet."""
+        self.contact_count[i] = 0
+        self.pressure_weight[i] = 0.0
+
+    @ti.func
+    def _add_contact(self, i, entry, solid, grad, x, surface):
+        """A contribution of gradient ``grad`` from the method's piece ``entry`` of ``solid``,
+        surface point ``surface`` (a SurfacePoint) seen from x; its force acts at x - phi n."""
+        k = self.contact_count[i]
+        if k < MAX_CONTACTS:
+            self.contact_solid[i, k] = solid
+            self.contact_entry[i, k] = entry
+            self.contact_grad[i, k] = grad
+            self.contact_point[i, k] = x - surface.phi * surface.normal
+            self.contact_tri[i, k] = surface.tri
+            self.contact_bary[i, k] = surface.bary
+            self.contact_count[i] = k + 1
+        else:
+            ti.atomic_add(self.overflow[None], 1)
+
+    @ti.func
+    def _add_to_contact(self, i, entry, grad):
+        """Add ``grad`` to the contact of piece ``entry`` (an edge correction along that face's normal)."""
+        for k in range(self.contact_count[i]):
+            if self.contact_entry[i, k] == entry:
+                self.contact_grad[i, k] += grad
+
+    @ti.func
+    def _finish(self, i, rho_b, grad, vb_dot_grad):
+        self.p.rho_b[i] = rho_b
+        self.p.grad_rho_b[i] = grad
+        self.vb_dot_grad[i] = vb_dot_grad
+        if self.contact_count[i] > 0:
+            ti.atomic_add(self.near_boundary[None], 1)
+
+    # ------------------------------------------------------------------ safety net
     def push_out(self) -> int:
         """Move particles found inside a solid back to depth PUSH_OUT_DEPTH * r on the fluid side
         and remove their velocity into the wall; returns how many were moved this call."""
-        if self.solids.num_entries == 0:
+        if self.solids.num_solids == 0:
             return 0
         self.pushed_out[None] = 0
         self._push_out(PUSH_OUT_DEPTH * self.p.particle_radius)
@@ -52,26 +119,11 @@ class BoundaryMethod:
     @ti.kernel
     def _push_out(self, depth: float):
         for i in range(self.p.n[None]):
-            for s in range(self.solids.num_entries):
-                phi, normal, closest, H, K, sharp, vb = self.solids.query(s, self.p.x[i])
-                if phi < 0.0 and normal.norm_sqr() > 0.0:     # (a mesh gives no normal beyond its band)
-                    self.p.x[i] += (depth - phi) * normal
-                    into_wall = (self.p.v[i] - vb).dot(normal)
+            for o in range(self.solids.num_solids):
+                s = self.solids.query(o, self.p.x[i])
+                if s.phi < 0.0 and s.normal.norm_sqr() > 0.0:     # (a mesh gives no normal beyond its band)
+                    self.p.x[i] += (depth - s.phi) * s.normal
+                    into_wall = (self.p.v[i] - s.velocity).dot(s.normal)
                     if into_wall < 0.0:
-                        self.p.v[i] -= into_wall * normal
+                        self.p.v[i] -= into_wall * s.normal
                     ti.atomic_add(self.pushed_out[None], 1)
-
-    def collect_reactions(self) -> None:
-        """Force and torque (about the solid's origin c) the fluid exerted on each solid last step."""
-        self.solids.clear_forces()
-        if self.solids.num_solids:
-            self._collect()
-
-    @ti.kernel
-    def _collect(self):
-        for i in range(self.p.n[None]):
-            o = self.solid[i]
-            if o >= 0:
-                f = self.reaction[i]
-                self.solids.force[o] += f
-                self.solids.torque[o] += (self.closest[i] - self.solids.translation[o]).cross(f)

@@ -1,22 +1,27 @@
-"""Tube Maps boundary handling on analytic solids: the closed form (boundary/tube.py) evaluated
-per fluid particle from the exact d, n, H, K of every solid entry within the support radius,
-minus the over-count of summed faces at concave edges (boundary/edge_correction.py)."""
+"""Tube Maps boundary handling: the closed form (boundary/tube.py) evaluated per fluid particle from
+the d, n, H, K of every piece within reach (boundary/tank_faces.py: a solid's own surface, or a box
+tank's faces), minus the over-count of summed faces at concave edges (boundary/edge_correction.py)."""
+import numpy as np
 import taichi as ti
 
+from taichi_tube import runtime
 from taichi_tube.boundary import tube
 from taichi_tube.boundary.base import BoundaryMethod
 from taichi_tube.boundary.edge_correction import EdgeCorrection
+from taichi_tube.boundary.tank_faces import OWN_SURFACE, pieces_of
+from taichi_tube.geometry import shapes
 
 
 @ti.data_oriented
 class TubeMapsBoundary(BoundaryMethod):
-    """rho_B = sum over solids of the Tube Maps value (order 0: the planar baseline).
+    """rho_B = sum over pieces of the Tube Maps value (order 0: the planar baseline).
 
     Sharp points (box edges and corners) and curvatures above the threshold use order 0
     (paper §6). The gradient is d rho_B / d d times the normal (H and K are taken as constant
     along the normal, as in the paper). Where two summed faces meet at a concave edge (a box
-    tank), C(a, b) of the edge correction is subtracted, with its gradient; corners (three faces)
-    are left with the three edge corrections only.
+    tank), C(a, b) of the edge correction is subtracted, with its gradient split between the two
+    faces' contacts along their normals; corners (three faces) are left with the three edge
+    corrections only.
     """
 
     name = "tube_maps"
@@ -26,66 +31,78 @@ class TubeMapsBoundary(BoundaryMethod):
         super().__init__(particles, solids, support_radius)
         self.order = order
         self.evaluate = tube.tube_func(order, float(factor), float(curvature_threshold), float(wall_offset))
-        self.has_edges = solids.num_edges > 0
+        pieces = pieces_of(solids)
+        self.num_pieces = len(pieces)
+        self.num_edges = len(pieces.concave_edges)
+        count = max(self.num_pieces, 1)
+        self.piece_solid = ti.field(ti.i32, count)
+        self.piece_kind = ti.field(ti.i32, count)
+        self.piece_params = ti.Vector.field(shapes.PARAM_SIZE, runtime.real(), count)
+        self.edge_pairs = ti.Vector.field(2, ti.i32, max(self.num_edges, 1))   # piece pairs at concave edges
+        if self.num_pieces:
+            self.piece_solid.from_numpy(np.array(pieces.solid, dtype=np.int32))
+            self.piece_kind.from_numpy(np.array(pieces.kind, dtype=np.int32))
+            self.piece_params.from_numpy(np.stack(pieces.params).astype(runtime.np_real()))
+        if self.num_edges:
+            self.edge_pairs.from_numpy(np.array(pieces.concave_edges, dtype=np.int32))
         # The wall shifted into the solid by delta (boundary/tube.py: shrunk_surface); rho_B and the
         # edge correction C vanish beyond h (1 + 1/factor) - delta: the kernel ball then misses the
         # wall's gamma ramp, which reaches h / factor - delta into the fluid.
         self.delta = self.h * float(wall_offset) / float(factor)
         self.reach = self.h * (1.0 + 1.0 / float(factor)) - self.delta
-        self.edges = EdgeCorrection(float(factor)) if self.has_edges else None
+        self.edges = EdgeCorrection(float(factor)) if self.num_edges else None
 
-    def update(self) -> None:
-        self.near_boundary[None] = 0
-        self._update()
+    @classmethod
+    def from_config(cls, boundary_config, particles, solids, support_radius):
+        b = boundary_config
+        return cls(particles, solids, support_radius, order=b.order, curvature_threshold=b.curvature_threshold,
+                   factor=b.factor, wall_offset=b.wall_offset)
+
+    @ti.func
+    def _piece(self, e, x):
+        """Piece e at world point x: a SurfacePoint."""
+        o = self.piece_solid[e]
+        s = self.solids.query_shape(o, self.piece_kind[e], self.piece_params[e], x)
+        if self.piece_kind[e] == OWN_SURFACE:
+            s = self.solids.query(o, x)
+        return s
 
     @ti.kernel
     def _update(self):
         for i in range(self.p.n[None]):
             x = self.p.x[i]
+            self._begin(i)
             rho_b = 0.0 * x[0]
-            grad = ti.Vector([0.0, 0.0, 0.0]) * x[0]
+            grad = 0.0 * x
             vb_dot_grad = 0.0 * x[0]
-            strongest = 0.0 * x[0]
-            owner = -1
-            closest_point = x
-            near_faces = 0                       # entries within reach of an edge correction
-            for s in range(self.solids.num_entries):
-                phi, normal, closest, H, K, sharp, vb = self.solids.query(s, x)
-                if phi < self.reach:
-                    near_faces += 1
-                if phi < self.reach:
-                    if sharp:
-                        H = 0.0 * H
-                        K = 0.0 * K
-                    value, slope = self.evaluate(phi, H, K, self.h)
-                    g = slope * normal
+            for e in range(self.num_pieces):
+                s = self._piece(e, x)
+                if s.phi < self.reach:
+                    H, K = s.H, s.K
+                    if s.sharp:
+                        H, K = 0.0 * H, 0.0 * K
+                    value, slope = self.evaluate(s.phi, H, K, self.h)
+                    g = slope * s.normal
                     if ti.static(self.solids.has_grid_values):       # Tube Map values cached on a grid
-                        found, cached, cached_grad = self.solids.cached_value(s, x)
+                        found, cached, cached_grad = self.solids.cached_value(self.piece_solid[e], x)
                         if found:
                             value, g = cached, cached_grad
                     rho_b += value
                     grad += g
-                    vb_dot_grad += vb.dot(g)
-                    if value > strongest:
-                        strongest = value
-                        owner = self.solids.owner[s]
-                        closest_point = closest
-            if ti.static(self.has_edges):
-                for e in range(self.solids.num_edges if near_faces >= 2 else 0):
-                    pair = self.solids.edge_pairs[e]
-                    phi_a, n_a, _, _, _, _, vb_a = self.solids.query(pair[0], x)
-                    phi_b, n_b, _, _, _, _, vb_b = self.solids.query(pair[1], x)
-                    if phi_a < self.reach and phi_b < self.reach:
-                        c, dc_da, dc_db = self.edges.value_and_gradient(phi_a + self.delta, phi_b + self.delta,
+                    vb_dot_grad += s.velocity.dot(g)
+                    self._add_contact(i, e, self.piece_solid[e], g, x, s)
+            if ti.static(self.num_edges > 0):
+                for k in range(self.num_edges if self.contact_count[i] >= 2 else 0):
+                    pair = self.edge_pairs[k]
+                    a = self._piece(pair[0], x)
+                    b = self._piece(pair[1], x)
+                    if a.phi < self.reach and b.phi < self.reach:
+                        c, dc_da, dc_db = self.edges.value_and_gradient(a.phi + self.delta, b.phi + self.delta,
                                                                          self.h)
+                        g_a, g_b = -dc_da * a.normal, -dc_db * b.normal
                         rho_b -= c
-                        grad -= dc_da * n_a + dc_db * n_b
-                        vb_dot_grad -= dc_da * vb_a.dot(n_a) + dc_db * vb_b.dot(n_b)
-            self.p.rho_b[i] = rho_b
-            self.p.grad_rho_b[i] = grad
-            self.vb_dot_grad[i] = vb_dot_grad
-            self.solid[i] = owner
-            self.closest[i] = closest_point
-            self.reaction[i] = ti.Vector([0.0, 0.0, 0.0]) * x[0]
-            if owner >= 0:
-                ti.atomic_add(self.near_boundary[None], 1)
+                        grad += g_a + g_b
+                        vb_dot_grad += a.velocity.dot(g_a) + b.velocity.dot(g_b)
+                        self._add_to_contact(i, pair[0], g_a)
+                        self._add_to_contact(i, pair[1], g_b)
+            self._finish(i, rho_b, grad, vb_dot_grad)

@@ -67,3 +67,23 @@ class PrescribedMotion:
         skew = (R1 - R0) / (2 * _FD_STEP) @ self.pose(t)[0].T  # R_dot R^T = [omega]_x
         omega = np.array([skew[2, 1] - skew[1, 2], skew[0, 2] - skew[2, 0], skew[1, 0] - skew[0, 1]]) / 2
         return (c1 - c0) / (2 * _FD_STEP), omega
+
+
+class PrescribedMotions:
+    """The motion driver for solids with prescribed motion: sets their poses at time t."""
+
+    def __init__(self, solid_configs):
+        self.motions = [PrescribedMotion(c.motion) for c in solid_configs]
+        self.moving = [m.moving for m in self.motions]
+
+    @property
+    def any_moving(self) -> bool:
+        return any(self.moving)
+
+    def advance(self, solids, t: float, every: bool = False) -> None:
+        """Poses and velocities of the moving solids (all of them with ``every``) at time t."""
+        for o, motion in enumerate(self.motions):
+            if motion.moving or every:
+                R, c = motion.pose(t)
+                v, w = motion.velocity(t)
+                solids.set_pose(o, R, c, v, w)

@@ -7,8 +7,8 @@ as in SPlisHSPlasH. The boundary enters the way SPlisHSPlasH's implicit (density
     D rho_hat_i / Dt    = sum_j V (v_i - v_j) . grad W_ij + (v_i - v_b) . grad rho_B_i
     a_i = - sum_j V (kappa_i + kappa_j) grad W_ij - kappa_i grad rho_B_i
 The boundary is not a movable particle, so it adds no |grad|^2 term of its own to the DFSPH
-factor. The reaction on the solid, m_i kappa_i grad rho_B_i per iteration, is accumulated per
-particle in ``boundary.reaction`` (force the fluid exerts on the boundary).
+factor. Each application adds m_i kappa_i to ``boundary.pressure_weight[i]``: the force particle i
+exerts on the boundary over the step is pressure_weight_i grad rho_B_i (solids/coupling.py).
 
 Stiffness values are stored as K = kappa dt^2, which does not depend on the step size (for the
 divergence solver rho_adv is the rate times dt, so the same K = kappa_v dt^2). Each solver is
@@ -99,15 +99,14 @@ class DFSPH:
 
     @ti.kernel
     def _apply(self, source: ti.template(), scale: float, dt: float):
-        """v_i += dt a_i with kappa_i = scale * source_i; accumulates the boundary reaction."""
+        """v_i += dt a_i with kappa_i = scale * source_i; accumulates the boundary's pressure weight."""
         for i in range(self.p.n[None]):
             self.kappa[i] = scale * source[i]
         for i in range(self.p.n[None]):
             acc = ti.Vector([0.0, 0.0, 0.0]) * self.p.rho[i]
             self.grid.for_all_neighbor_slots(i, self._pressure_task, acc)
-            boundary_acc = -self.kappa[i] * self.p.grad_rho_b[i]
-            self.boundary.reaction[i] -= self.p.mass * boundary_acc
-            self.p.v[i] += dt * (acc + boundary_acc)
+            self.boundary.pressure_weight[i] += self.p.mass * self.kappa[i]
+            self.p.v[i] += dt * (acc - self.kappa[i] * self.p.grad_rho_b[i])
 
     @ti.kernel
     def _add_increment(self, stiffness: ti.template()):
