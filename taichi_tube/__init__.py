@@ -5,12 +5,13 @@ Public API: :func:`load_scene` (YAML -> validated scene), :class:`Simulation` (t
 """
 __version__ = "0.1.0"
 
-from taichi_tube.config import load_scene  # noqa: E402,F401  (public API)
-
 __all__ = ["load_scene", "Simulation", "run"]
 
 
 def __getattr__(name):
+    if name == "load_scene":
+        from taichi_tube.config import load_scene
+        return load_scene
     if name == "Simulation":
         from taichi_tube.sim import Simulation
         return Simulation

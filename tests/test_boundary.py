@@ -6,6 +6,7 @@ import pytest
 from taichi_tube import config
 from taichi_tube.boundary import tube
 from taichi_tube.boundary.tube_maps import TubeMapsBoundary
+from taichi_tube.config.motion import KeyframeMotionConfig
 from taichi_tube.geometry import shapes
 from taichi_tube.solids.animated import PrescribedMotion
 from taichi_tube.solids.solid_set import SolidSet, entries_of
@@ -83,7 +84,7 @@ def test_rotation_pose_and_velocity():
 
 
 def test_keyframe_velocity_matches_finite_differences():
-    motion = PrescribedMotion(config.KeyframeMotion.model_validate({
+    motion = PrescribedMotion(KeyframeMotionConfig.model_validate({
         "type": "keyframes", "keys": [{"time": 0.0}, {"time": 1.0, "translation": [1, 0, 0],
                                                         "rotation_deg": [0, 0, 90]}]}))
     t, eps = 0.4, 1e-6

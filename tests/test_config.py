@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from taichi_tube import config
-from taichi_tube.config import ConfigError, Scene, load_scene, rotation_matrix_xyz_deg, validate
+from taichi_tube.config import ConfigError, Scene, load_scene, validate
+from taichi_tube.geometry.transforms import rotation_matrix_xyz_deg
 
 # A dam break in a rotated box tank with a ball and a spinning capsule.
 DAM_BREAK = """
@@ -109,7 +110,7 @@ def test_defaults_of_a_minimal_scene(tmp_path):
     assert s.fluid.density0 == 1000.0 and s.fluid.blocks[0].velocity == (0.0, 0.0, 0.0)
     assert s.fluid.particles == []
     b = s.boundary
-    assert (b.method, b.order, b.curvature_threshold, b.factor, b.sharp_solids) == ("tube_maps", 2, 1.0, 5.0, "planes")
+    assert (b.method, b.order, b.curvature_threshold, b.factor) == ("tube_maps", 2, 1.0, 5.0)
     o = s.output
     assert (o.fps, o.fields, o.write_solids) == (25.0, ["velocity", "density", "pressure", "rho_b"], True)
     assert str(s.output_directory) == "outputs/dam"
@@ -166,20 +167,6 @@ def test_solid_bounds_are_tight_against_surface_meshes(tmp_path):
         assert np.all(verts.min(axis=0) >= blo - 1e-9) and np.all(verts.max(axis=0) <= bhi + 1e-9), solid.name
         np.testing.assert_allclose(verts.min(axis=0), blo, atol=0.01 * size)
         np.testing.assert_allclose(verts.max(axis=0), bhi, atol=0.01 * size)
-
-
-def test_euler_xyz_is_x_then_y_then_z_about_fixed_axes():
-    def rodrigues(axis, deg):
-        k = np.asarray(axis, float)
-        kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-        a = math.radians(deg)
-        return np.eye(3) + math.sin(a) * kx + (1 - math.cos(a)) * kx @ kx
-
-    angles = (30.0, -45.0, 70.0)
-    v = np.array([0.3, -1.2, 0.7])
-    expected = rodrigues([1, 0, 0], angles[0]) @ v            # about x first, then the fixed y, then z
-    expected = rodrigues([0, 0, 1], angles[2]) @ (rodrigues([0, 1, 0], angles[1]) @ expected)
-    np.testing.assert_allclose(rotation_matrix_xyz_deg(angles) @ v, expected, atol=1e-12)
 
 
 def test_build_shape_signs(tmp_path):

@@ -1,16 +1,20 @@
-"""Mesh loading, checks, repair, placement, hashing and procedural shapes (taichi_tube.io.meshes).
+"""Mesh loading, checks, repair, placement and procedural shapes (taichi_tube.io.meshes).
 
 The broken meshes are hand-made variants of one tetrahedron, written by hand as OBJ, ASCII STL
 (each triangle's corners stored separately, so loading must merge them) or ASCII PLY.
 """
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
 
-from taichi_tube.io.meshes import (MeshError, contains, load_mesh, mesh_hash, mesh_problems, procedural_mesh,
-                                   repair_mesh, signed_volume, transform_vertices)
+from taichi_tube.geometry.transforms import transform_vertices
+from taichi_tube.io.meshes import (MeshError, contains, load_mesh, mesh_problems, procedural_mesh, repair_mesh,
+                                   signed_volume)
 
 # Unit right tetrahedron; every face counter-clockwise seen from outside (checked below).
 TETRA_V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=np.float64)
@@ -201,13 +205,10 @@ def test_scale_rotation_translation(tmp_path):
         transform_vertices(TETRA_V, scale=[1, -1, 1])
 
 
-def test_mesh_hash_follows_the_geometry():
-    h = mesh_hash(TETRA_V, TETRA_F)
-    assert len(h) == 64 and h == mesh_hash(TETRA_V.copy(), TETRA_F.astype(np.int32))
-    moved = TETRA_V.copy()
-    moved[3, 2] += 1e-12
-    assert mesh_hash(moved, TETRA_F) != h
-    assert mesh_hash(TETRA_V, TETRA_F[::-1]) != h
+def test_meshes_import_without_the_scene_config():
+    # io.meshes sits below config (config's mesh solid loads through it), never the other way round
+    code = "import sys, taichi_tube.io.meshes; assert 'taichi_tube.config' not in sys.modules, sorted(sys.modules)"
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).resolve().parents[1])
 
 
 # ----------------------------------------------------------------------------- procedural, inside test

@@ -1,4 +1,4 @@
-"""Triangle meshes for solids: load (OBJ/STL/PLY), check, repair on request, hash, build procedurally.
+"""Triangle meshes for solids: load (OBJ/STL/PLY), check, repair on request, build procedurally.
 
 Every mesh leaves here as ``(vertices float64 (V, 3), faces int32 (F, 3))`` describing a closed,
 2-manifold, consistently wound surface with outward normals (counter-clockwise seen from
@@ -13,7 +13,6 @@ propagation and the inside test (generalised winding number) are done here with 
 """
 from __future__ import annotations
 
-import hashlib
 import inspect
 from collections import deque
 from pathlib import Path
@@ -22,7 +21,7 @@ import numpy as np
 import trimesh
 from trimesh import creation
 
-from taichi_tube.config import rotation_matrix_xyz_deg
+from taichi_tube.geometry.transforms import transform_vertices
 
 MESH_SUFFIXES = (".obj", ".stl", ".ply")
 # A face is degenerate (zero-area) when twice its area is below this times its longest edge
@@ -42,7 +41,7 @@ def load_mesh(path, scale=1.0, rotation_deg=None, translation=None, repair: bool
     """Read, check (optionally repair first) and place a mesh file; returns (vertices, faces).
 
     ``scale`` (a number or 3 positive factors), then ``rotation_deg`` (Euler xyz, see
-    :func:`taichi_tube.config.rotation_matrix_xyz_deg`), then ``translation``:
+    :func:`taichi_tube.geometry.transforms.rotation_matrix_xyz_deg`), then ``translation``:
     x_world = R (scale * x_file) + translation.  Duplicate vertices are merged on load (STL
     stores each triangle's corners separately) and unreferenced vertices dropped; nothing else
     changes unless ``repair`` is set.  Raises :class:`MeshError` on a missing, unreadable,
@@ -68,32 +67,6 @@ def load_mesh(path, scale=1.0, rotation_deg=None, translation=None, repair: bool
     else:
         check_mesh(vertices, faces, source=str(path))
     return transform_vertices(vertices, scale, rotation_deg, translation), faces
-
-
-def transform_vertices(vertices, scale=1.0, rotation_deg=None, translation=None) -> np.ndarray:
-    """x -> R (scale * x) + translation (scale: number or 3 factors, all > 0, so the winding
-    stays outward; R from Euler xyz degrees)."""
-    s = np.broadcast_to(np.asarray(scale, dtype=np.float64), (3,))
-    if not np.all(np.isfinite(s)) or np.any(s <= 0.0):
-        raise ValueError(f"scale must be a positive number or 3 positive numbers (got {scale!r}); "
-                         f"mirror a mesh with rotation_deg instead of a negative scale")
-    out = np.asarray(vertices, dtype=np.float64) * s
-    if rotation_deg is not None:
-        out = out @ rotation_matrix_xyz_deg(rotation_deg).T
-    if translation is not None:
-        out = out + np.asarray(translation, dtype=np.float64)
-    return np.ascontiguousarray(out)
-
-
-def mesh_hash(vertices, faces) -> str:
-    """sha256 hex digest of the vertex (float64) and face (int32) arrays and their shapes: the
-    key of on-disk caches (with grid resolution and h); any moved vertex changes it."""
-    v = np.ascontiguousarray(vertices, dtype=np.float64)
-    f = np.ascontiguousarray(faces, dtype=np.int32)
-    h = hashlib.sha256()
-    for part in (np.array(v.shape + f.shape, dtype=np.int64), v, f):
-        h.update(part.tobytes())
-    return h.hexdigest()
 
 
 # ----------------------------------------------------------------------------- checks

@@ -5,17 +5,9 @@ the material point now at world position p is v(p) = c_dot + omega x (p - c).
 """
 import numpy as np
 
-from taichi_tube.config import rotation_matrix_xyz_deg
+from taichi_tube.geometry.transforms import rotation_matrix_axis_angle, rotation_matrix_xyz_deg
 
 _FD_STEP = 1e-5          # seconds, central differences for keyframe velocities
-
-
-def _axis_angle(axis, angle):
-    """Rodrigues' rotation matrix about a unit axis."""
-    axis = np.asarray(axis, dtype=np.float64)
-    axis = axis / np.linalg.norm(axis)
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
 
 
 class PrescribedMotion:
@@ -33,7 +25,7 @@ class PrescribedMotion:
         if m.type == "translate":
             return np.eye(3), np.asarray(m.velocity, dtype=np.float64) * t
         if m.type == "rotate":
-            R = _axis_angle(m.axis, m.angular_velocity * t)
+            R = rotation_matrix_axis_angle(m.axis, m.angular_velocity * t)
             center = np.asarray(m.center, dtype=np.float64)
             return R, center - R @ center
         return self._keyframe_pose(t)

@@ -1,0 +1,51 @@
+"""The ``validate`` command's human summary of a scene."""
+from taichi_tube.config.loading import load_scene
+
+
+def _vec(v) -> str:
+    return "[" + ", ".join(f"{x:.4g}" for x in v) + "]"
+
+
+def _describe_motion(motion) -> str:
+    if motion is None or motion.type == "static":
+        return "static"
+    if motion.type == "translate":
+        return f"translate v={_vec(motion.velocity)} m/s"
+    if motion.type == "rotate":
+        return f"rotate {motion.angular_velocity:g} rad/s about {_vec(motion.axis)} through {_vec(motion.center)}"
+    return f"keyframes ({len(motion.keys)} keys, {motion.keys[0].time}..{motion.keys[-1].time} s)"
+
+
+def _describe_shape(solid) -> str:
+    if solid.shape != "mesh":
+        return solid.shape
+    origin = str(solid.file) if solid.file is not None else f"procedural {solid.procedural.kind}"
+    return f"mesh {origin} ({len(solid.load()[1])} triangles)"
+
+
+def validate(path, overrides: list[str] | None = None) -> str:
+    """Load the scene and return a human summary; raises :class:`ConfigError` like load_scene."""
+    s = load_scene(path, overrides)
+    sim = s.simulation
+    lo, hi = s.domain_bounds()
+    lines = [
+        f"{s.source}: scene {s.name!r} is valid",
+        f"  particles: radius {sim.particle_radius:g} m, support radius h {s.support_radius:g} m, "
+        f"mass {s.particle_mass:g} kg (rho0 {s.fluid.density0:g} kg/m^3), ~{s.n_fluid_particles()} fluid particles",
+        f"  time: end {sim.end_time:g} s, dt {sim.time_step.initial:g} s"
+        f"{' adaptive' if sim.time_step.adaptive else ''} (CFL estimate {s.time_step_estimate():g} s), "
+        f"{sim.precision} on {sim.arch}",
+        f"  domain: {_vec(lo)} .. {_vec(hi)} ({'derived' if sim.domain is None else 'given'})",
+    ]
+    for i, (b, c) in enumerate(zip(s.fluid.blocks, s.block_particle_counts())):
+        lines.append(f"  fluid.blocks[{i}]: {_vec(b.min)} .. {_vec(b.max)}, {c[0]}x{c[1]}x{c[2]} particles")
+    if s.fluid.particles:
+        lines.append(f"  fluid.particles: {len(s.fluid.particles)} single particles")
+    for s_ in s.solids:
+        lines.append(f"  solid {s_.name!r}: {_describe_shape(s_)}{' (container)' if s_.container else ''}, "
+                     f"{_describe_motion(s_.motion)}")
+    b = s.boundary
+    lines.append(f"  boundary: {b.method}, order {b.order}, curvature threshold {b.curvature_threshold:g}")
+    fields = ", ".join(s.output.fields) or "none"
+    lines.append(f"  output: {s.output_directory} at {s.output.fps:g} fps, fields {fields}")
+    return "\n".join(lines)
