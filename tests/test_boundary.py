@@ -7,6 +7,7 @@ from taichi_tube import config
 from taichi_tube.boundary import tube
 from taichi_tube.boundary.tank_faces import box_tank_faces
 from taichi_tube.boundary.tube_maps import TubeMapsBoundary
+from taichi_tube.config.motion import KeyframeMotionConfig
 from taichi_tube.geometry import shapes
 from taichi_tube.solids.animated import PrescribedMotion, PrescribedMotions
 from taichi_tube.solids.solid_set import SolidSet
@@ -90,7 +91,7 @@ def test_rotation_pose_and_velocity():
 
 
 def test_keyframe_velocity_matches_finite_differences():
-    motion = PrescribedMotion(config.KeyframeMotion.model_validate({
+    motion = PrescribedMotion(KeyframeMotionConfig.model_validate({
         "type": "keyframes", "keys": [{"time": 0.0}, {"time": 1.0, "translation": [1, 0, 0],
                                                         "rotation_deg": [0, 0, 90]}]}))
     t, eps = 0.4, 1e-6
@@ -139,3 +140,10 @@ def test_box_tank_edges_subtract_the_concave_edge_correction():
     assert out["grad_rho_b"][:, 0] == pytest.approx(slope_a, abs=1e-7)   # inward normal of x = 0 is +x
     assert out["grad_rho_b"][:, 1] == pytest.approx(slope_b, abs=1e-7)
     assert c[3] == 0.0 and boundary.num_edges == 12
+
+
+def test_every_configurable_method_is_built_by_the_factory():
+    from typing import get_args
+
+    from taichi_tube.boundary.factory import METHODS
+    assert set(get_args(config.schema.BoundaryConfig.model_fields["method"].annotation)) == set(METHODS)
