@@ -147,3 +147,33 @@ def test_every_configurable_method_is_built_by_the_factory():
 
     from taichi_tube.boundary.factory import METHODS
     assert set(get_args(config.schema.BoundaryConfig.model_fields["method"].annotation)) == set(METHODS)
+
+
+def test_box_mesh_tank_is_represented_like_the_analytic_box_tank():
+    """A container mesh that is a right-angled convex polyhedron (here a procedural box mesh) gets
+    the analytic tank's pieces: its faces as half-spaces plus the 12 concave-edge corrections, so
+    its rho_B equals the analytic tank's at faces, edges and corners; a hexagonal tank does not
+    (the edge table holds for perpendicular faces only) and stays one mesh piece."""
+    center, half = np.array([0.3, 0.2, 0.25]), np.array([0.3, 0.2, 0.25])
+    analytic = solid(particle=tuple(center), name="tank", shape="box", center=center.tolist(),
+                     half_extents=half.tolist(), container=True)
+    mesh = solid(particle=tuple(center), name="tank", shape="mesh", container=True, cache=False,
+                 procedural={"kind": "box", "extents": (2 * half).tolist()}, translation=center.tolist())
+    points = np.array([[0.3, 0.2, 0.25 - 0.25 + 0.3 * H],              # near the z = 0 face
+                       [0.3 * H, 0.25 * H, 0.2],                        # near an edge
+                       [0.2 * H, 0.3 * H, 0.35 * H],                    # near a corner
+                       [0.6 - 0.25 * H, 0.4 - 0.4 * H, 0.5 - 0.3 * H]])  # the opposite corner
+    values = []
+    for tank in (analytic, mesh):
+        particles = FluidParticles(len(points), R)
+        particles.from_numpy(points)
+        boundary = TubeMapsBoundary(particles, SolidSet([tank], H), H)
+        assert boundary.num_pieces == 6 and boundary.num_edges == 12
+        boundary.update()
+        values.append(particles.to_numpy(["rho_b", "grad_rho_b"]))
+    assert values[0]["rho_b"].min() > 0.1                               # every point sees the walls
+    assert values[1]["rho_b"] == pytest.approx(values[0]["rho_b"], abs=1e-10)
+    assert values[1]["grad_rho_b"] == pytest.approx(values[0]["grad_rho_b"], abs=1e-8)
+    from taichi_tube.boundary.tank_faces import right_angled_tank_faces
+    from taichi_tube.io.meshes import procedural_mesh
+    assert right_angled_tank_faces(*procedural_mesh("cylinder", radius=0.3, height=0.5, sections=6)) is None

@@ -39,7 +39,7 @@ def main(argv=None):
     from taichi_tube.geometry.shapes import Box
 
     h, rho0 = scene.support_radius, scene.fluid.density0
-    shapes_ = [s.build_shape(h) for s in scene.solids]
+    shapes_ = [s.build_shape(h) for s in scene.solids if s.shape != "mesh"]
     entries = [e for s in shapes_ for e in (box_tank_faces(s) if isinstance(s, Box) and s.container else [s])]
     sim = Simulation(scene)
     n0 = sim.particles.num_active

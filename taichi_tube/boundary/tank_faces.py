@@ -7,14 +7,21 @@ nearest one (the closed form assumes a smooth surface, paper §6). The sum over-
 behind an edge; Tube Maps subtracts that per pair of faces meeting at an edge
 (boundary/edge_correction.py). A box obstacle keeps its SDF; points whose closest point is on an
 edge or corner are flagged sharp and use the planar order.
+
+A *mesh* container that is a convex polyhedron whose patches meet at right angles (a box-mesh
+tank: geometry/mesh_features.py finds its patches) is represented like the analytic box tank. The
+edge correction is tabulated for perpendicular faces only, so polyhedral tanks with other angles
+(a hexagonal tank) keep their mesh SDF with the planar order at the sharp edges.
 """
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from taichi_tube.geometry import shapes
+from taichi_tube.geometry.mesh_features import convex_polyhedron_planes
 
 OWN_SURFACE = -2          # piece kind: query the solid's own surface (analytic or mesh)
+RIGHT_ANGLE_TOL_DEG = 0.5  # a mesh tank's patches must meet at 90 degrees within this for the edge table
 
 
 @dataclass
@@ -41,18 +48,38 @@ def box_tank_faces(box: shapes.Box) -> list:
     return faces
 
 
+def right_angled_tank_faces(vertices, faces):
+    """(planes with the fluid inside, pairs of planes meeting at an edge) of a mesh that is a convex
+    polyhedron whose patches meet at right angles, else None."""
+    polyhedron = convex_polyhedron_planes(vertices, faces)
+    if polyhedron is None or np.any(np.abs(np.abs(polyhedron.pair_angle) - 90.0) > RIGHT_ANGLE_TOL_DEG):
+        return None
+    planes = [shapes.Plane(p, -n) for p, n in zip(polyhedron.points, polyhedron.normals)]
+    return planes, [tuple(int(k) for k in pair) for pair in polyhedron.pairs]
+
+
+def _tank_of(config, shape):
+    """(faces, concave edge pairs) when Tube Maps represents this solid by its faces, else None."""
+    if isinstance(shape, shapes.Box) and shape.container:
+        return box_tank_faces(shape), [(i, j) for i in range(6) for j in range(i + 1, 6) if i // 2 != j // 2]
+    if config.shape == "mesh" and config.container:
+        return right_angled_tank_faces(*config.load())
+    return None
+
+
 def pieces_of(solids) -> Pieces:
     """Tube Maps' pieces for a SolidSet (its analytic shapes are in :attr:`SolidSet.shapes`)."""
     out = Pieces()
-    for o, shape in enumerate(solids.shapes):
-        if isinstance(shape, shapes.Box) and shape.container:
+    for o, (config, shape) in enumerate(zip(solids.configs, solids.shapes)):
+        tank = _tank_of(config, shape)
+        if tank is not None:
             first = len(out)
-            for face in box_tank_faces(shape):
+            faces, edges = tank
+            for face in faces:
                 out.solid.append(o)
                 out.kind.append(face.kind)
                 out.params.append(face.pack())
-            out.concave_edges += [(first + i, first + j) for i in range(6) for j in range(i + 1, 6)
-                                  if i // 2 != j // 2]
+            out.concave_edges += [(first + i, first + j) for i, j in edges]
         else:
             out.solid.append(o)
             out.kind.append(OWN_SURFACE)

@@ -33,6 +33,7 @@ class TubeMapsBoundary(BoundaryMethod):
         self.evaluate = tube.tube_func(order, float(factor), float(curvature_threshold), float(wall_offset))
         pieces = pieces_of(solids)
         self.num_pieces = len(pieces)
+        self.any_own_surface = OWN_SURFACE in pieces.kind    # else only analytic pieces are compiled in
         self.num_edges = len(pieces.concave_edges)
         count = max(self.num_pieces, 1)
         self.piece_solid = ti.field(ti.i32, count)
@@ -63,8 +64,9 @@ class TubeMapsBoundary(BoundaryMethod):
         """Piece e at world point x: a SurfacePoint."""
         o = self.piece_solid[e]
         s = self.solids.query_shape(o, self.piece_kind[e], self.piece_params[e], x)
-        if self.piece_kind[e] == OWN_SURFACE:
-            s = self.solids.query(o, x)
+        if ti.static(self.any_own_surface):
+            if self.piece_kind[e] == OWN_SURFACE:
+                s = self.solids.query(o, x)
         return s
 
     @ti.kernel
