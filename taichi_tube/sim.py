@@ -20,6 +20,9 @@ from taichi_tube import scene as scene_builder
 from taichi_tube.sph.integrate import Integrator
 
 
+RELAX_DAMPING = 0.9        # velocity kept per settling step: terminal speed 10 g dt, e-fold time 10 dt
+
+
 class SimulationError(RuntimeError):
     """The simulation cannot go on (a non-finite value, a blown-up particle)."""
 
@@ -68,12 +71,13 @@ class Simulation:
         self.counters["pushed_out"] += self.parts.boundary.push_out()
 
     def relax(self, steps: int) -> None:
-        """Settle the initial state before t = 0 (damped settling): ``steps`` steps at the maximum
-        step size, each followed by v = 0, so the fluid creeps into hydrostatic balance instead of
-        falling into it. The initial lattice is not at rest against a wall: a layer closer than the
-        rest distance (about 1.75 r, gamma extends the wall h/factor into the fluid) starts
-        compressed and the first step would turn that into velocities of metres per second; a layer
-        farther away falls and sloshes. Initial velocities are restored afterwards; the clock,
+        """Settle the initial state before t = 0: ``steps`` steps at the maximum step size, each
+        followed by v *= RELAX_DAMPING, so the fluid creeps into hydrostatic balance instead of
+        falling into it. The initial lattice is not at rest against a wall: a lattice layer rests
+        about 1.35 r from a wall (boundary.wall_offset 0.5; a disordered fluid packs closer, about
+        r), the blocks start 2r from their faces, and a lattice is looser than the fluid it becomes,
+        so the fluid must sink into place. (Setting v = 0 after each step caps that at g dt per step:
+        too slow for a 300-step settling.) Initial velocities are restored afterwards; the clock,
         counters and warm-start values start afresh."""
         if steps <= 0:
             return
@@ -82,14 +86,14 @@ class Simulation:
         dt = self.scene.simulation.time_step.max
         for _ in range(steps):
             self._one_step(dt)
-            p.v.fill(0)
+            self.integrator.damp(RELAX_DAMPING)
         p.v.from_numpy(v0)
         self.parts.solver.stiffness.fill(0)
         self.parts.solver.stiffness_v.fill(0)
         self.steps, self.time = 0, 0.0
         self.counters.clear()
         self.timings.clear()
-        self.skipped.append(f"initial state: {steps} damped settling steps before t = 0 (v = 0 after each)")
+        self.skipped.append(f"initial state: {steps} damped settling steps before t = 0 (v *= {RELAX_DAMPING} after each)")
 
     def step(self) -> float:
         """Advance by one time step; returns the step size used."""

@@ -118,9 +118,11 @@ class BoundaryConfig(ConfigModel):
     order: Literal[0, 1, 2] = 2
     curvature_threshold: float = Field(1.0, gt=0)     # drop orders > 0 where |kappa|_max h exceeds it
     factor: float = Field(5.0, gt=0)                  # gamma(s) = 1 - factor s / h (DESIGN.md)
-    # Where gamma's ramp (width h/factor) sits: 0 in the fluid beyond the surface (SPlisHSPlasH), 1 inside
-    # the solid, the effective wall on the surface (boundary/tube.py: shrunk_surface).
-    wall_offset: float = Field(0.0, ge=0, le=2)
+    # Where gamma's ramp (width h/factor) sits, shifted into the solid by wall_offset * h/factor
+    # (boundary/tube.py: shrunk_surface): 0 all in the fluid beyond the surface (SPlisHSPlasH 2.19: the solid
+    # acts 0.8 r larger, buoyancy +13 % at r = 7.5 mm); 0.5 centred on the surface: particles rest about r from
+    # a wall, buoyancy within 3 % at r = 7.5 mm (tools/buoyancy.py); 1 all inside the solid (too soft a wall).
+    wall_offset: float = Field(0.5, ge=0, le=2)
 
 
 OutputField = Literal["velocity", "density", "pressure", "rho_b", "grad_rho_b"]

@@ -23,6 +23,12 @@ class Integrator:
             self.p.v[i] += dt * self.gravity
 
     @ti.kernel
+    def damp(self, keep: float):
+        """v *= keep (the damped settling of Simulation.relax)."""
+        for i in range(self.p.n[None]):
+            self.p.v[i] *= keep
+
+    @ti.kernel
     def advect(self, dt: float):
         for i in range(self.p.n[None]):
             self.p.x[i] += dt * self.p.v[i]
