@@ -463,8 +463,8 @@ ProceduralMesh = Annotated[Union[IcosphereMesh, UVSphereMesh, CapsuleMesh, Cylin
 
 class MeshGridConfig(_Model):
     """The narrow-band grid a mesh's distance / curvature (and, for boundary_values: grid, the
-    Tube Map values) are sampled on; it covers |Phi| < h + margin.  None: the defaults of
-    solids/mesh_solid.py (spacing 0.5 h), which owns them."""
+    Tube Map values) are sampled on; it covers |Phi| < h (1 + 1/factor) + margin.  None: the defaults of
+    solids/mesh_set.py (spacing 0.5 h, margin one spacing), which owns them."""
     spacing: Optional[float] = Field(None, gt=0)
     margin: Optional[float] = Field(None, ge=0)
 

@@ -74,7 +74,8 @@ def build(scene) -> Parts:
     lo, hi = scene.domain_bounds()
     grid = NeighborGrid(lo, hi, h, len(x), max_neighbors=MAX_NEIGHBORS)
     b = scene.boundary
-    solids = SolidSet(scene.solids, h, evaluate=tube.tube_func(b.order, float(b.factor), float(b.curvature_threshold)))
+    solids = SolidSet(scene.solids, h, evaluate=tube.tube_func(b.order, float(b.factor), float(b.curvature_threshold)),
+                      factor=b.factor)
     boundary = TubeMapsBoundary(particles, solids, h, order=b.order, curvature_threshold=b.curvature_threshold,
                                 factor=b.factor)
     solver = DFSPH(particles, grid, boundary, scene.simulation.solver)

@@ -3,7 +3,8 @@ the container flag, interpolation, deformation, and libigl's principal_curvature
 
 Reference values are the textbook curvatures of the smooth surfaces the meshes sample
 (vertices lie on them exactly); libigl is a cross-check of the same method, not the truth.
-Run with ``-s`` to see the measured deviations."""
+All meshes (and the icosphere again as a container) share one MeshCurvature over one layout,
+as a scene's meshes do.  Run with ``-s`` to see the measured deviations."""
 import numpy as np
 import pytest
 import taichi as ti
@@ -11,17 +12,26 @@ import trimesh
 
 from taichi_tube.geometry import curvature as C
 from taichi_tube.geometry.curvature import MeshCurvature
+from taichi_tube.geometry.mesh_layout import MeshLayout
 
 RADIUS = 0.7
 TORUS_MINOR = 0.25                     # torus major radius 3 * TORUS_MINOR
 
 
-def curvature_of(mesh, **kwargs):
-    solver = MeshCurvature(mesh.faces, len(mesh.vertices), **kwargs)
-    if "vertices" not in kwargs:
-        solver.set_vertices(mesh.vertices)
-    solver.compute()
-    return solver
+class Fit:
+    """Mesh m of a shared MeshCurvature."""
+
+    def __init__(self, solver, m):
+        self.solver, self.m = solver, m
+        self.rings = solver.rings
+
+    def to_numpy(self):
+        return self.solver.to_numpy(self.m)
+
+
+def curvature_solver(meshes, **kwargs):
+    """One MeshCurvature over one layout of the (num_vertices, faces) pairs ``meshes``, unbuilt."""
+    return MeshCurvature(MeshLayout(meshes), **kwargs)
 
 
 def report(name, deviation):
@@ -39,27 +49,40 @@ def cylinder_mesh(radius, height, sections):
 
 
 @pytest.fixture(scope="module")
-def sphere():
-    mesh = trimesh.creation.icosphere(subdivisions=5, radius=RADIUS)        # 20480 faces
-    return mesh, curvature_of(mesh)
+def solved():
+    """name -> (trimesh, Fit) of every test mesh in one MeshCurvature, the icosphere twice (obstacle
+    and container)."""
+    meshes = {"sphere": trimesh.creation.icosphere(subdivisions=5, radius=RADIUS),     # 20480 faces
+              "uv_sphere": trimesh.creation.uv_sphere(RADIUS, count=[64, 64]),
+              "cylinder": cylinder_mesh(RADIUS, 3 * RADIUS, 96),
+              "torus": trimesh.creation.torus(3 * TORUS_MINOR, TORUS_MINOR, major_sections=192, minor_sections=64)}
+    meshes["sphere container"] = meshes["sphere"]
+    solver = curvature_solver([(len(m.vertices), m.faces) for m in meshes.values()],
+                              containers=[name.endswith("container") for name in meshes])
+    for k, mesh in enumerate(meshes.values()):
+        solver.layout.set_vertices(k, mesh.vertices)
+        solver.compute(k)
+    return {name: (mesh, Fit(solver, k)) for k, (name, mesh) in enumerate(meshes.items())}
 
 
 @pytest.fixture(scope="module")
-def uv_sphere():
-    mesh = trimesh.creation.uv_sphere(RADIUS, count=[64, 64])
-    return mesh, curvature_of(mesh)
+def sphere(solved):
+    return solved["sphere"]
 
 
 @pytest.fixture(scope="module")
-def cylinder():
-    mesh = cylinder_mesh(RADIUS, 3 * RADIUS, 96)
-    return mesh, curvature_of(mesh)
+def uv_sphere(solved):
+    return solved["uv_sphere"]
 
 
 @pytest.fixture(scope="module")
-def torus():
-    mesh = trimesh.creation.torus(3 * TORUS_MINOR, TORUS_MINOR, major_sections=192, minor_sections=64)
-    return mesh, curvature_of(mesh)
+def cylinder(solved):
+    return solved["cylinder"]
+
+
+@pytest.fixture(scope="module")
+def torus(solved):
+    return solved["torus"]
 
 
 def cylinder_side(mesh):
@@ -196,12 +219,9 @@ def test_torus_equators(torus):
 
 # ----------------------------------------------------------------------------- options and queries
 
-def test_container_flips_h_and_normal(sphere):
+def test_container_flips_h_and_normal(sphere, solved):
     mesh, obstacle = sphere
-    shared = ti.Vector.field(3, ti.f64, len(mesh.vertices))
-    shared.from_numpy(np.asarray(mesh.vertices))
-    container = curvature_of(mesh, container=True, vertices=shared)
-    assert container.vertices is shared
+    _, container = solved["sphere container"]
     h, k, normal = container.to_numpy()
     h0, k0, normal0 = obstacle.to_numpy()
     np.testing.assert_allclose(h, -h0, rtol=1e-9)
@@ -226,7 +246,7 @@ def test_interpolate(sphere, rng):
     tris = rng.integers(0, len(mesh.faces), 200).astype(np.int32)
     bary = np.vstack([np.full((100, 3), 1 / 3), rng.dirichlet([1, 1, 1], 100)])
     out = np.zeros((200, 5))
-    probe(solver, tris, bary, out)
+    probe(solver.solver, tris + solver.solver.layout.face_begin[solver.m], bary, out)   # global face ids
     corners = mesh.faces[tris]
     np.testing.assert_allclose(out[:100, 0], h[corners[:100]].mean(axis=1), rtol=1e-12)
     np.testing.assert_allclose(out[:100, 1], k[corners[:100]].mean(axis=1), rtol=1e-12)
@@ -238,18 +258,23 @@ def test_interpolate(sphere, rng):
 
 def test_deformation_recomputes_in_place(sphere):
     """Scale by 2, rotate and translate the same object's vertices: H halves, K quarters,
-    normals rotate (the same compiled kernel serves every frame)."""
+    normals rotate (the same compiled kernel serves every frame); the other meshes are untouched."""
     mesh, solver = sphere
+    layout, m = solver.solver.layout, solver.m
     h0, k0, normal0 = solver.to_numpy()
+    everything = [f.to_numpy() for f in (solver.solver.H, solver.solver.K, solver.solver.normal)]
     angle = 0.7
     rot = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
     try:
-        solver.set_vertices(2.0 * mesh.vertices @ rot.T + [0.3, -1.0, 2.0])
-        solver.compute()
+        layout.set_vertices(m, 2.0 * mesh.vertices @ rot.T + [0.3, -1.0, 2.0])
+        solver.solver.compute(m)
         h, k, normal = solver.to_numpy()
+        others = slice(layout.vertex_begin[m + 1], None)
+        for before, field in zip(everything, (solver.solver.H, solver.solver.K, solver.solver.normal)):
+            np.testing.assert_array_equal(field.to_numpy()[others], before[others])
     finally:
-        solver.set_vertices(mesh.vertices)
-        solver.compute()
+        layout.set_vertices(m, mesh.vertices)
+        solver.solver.compute(m)
     np.testing.assert_allclose(h, h0 / 2, rtol=1e-9)
     np.testing.assert_allclose(k, k0 / 4, rtol=1e-9)
     np.testing.assert_allclose(normal, normal0 @ rot.T, atol=1e-12)
@@ -261,23 +286,23 @@ def test_bad_input_is_rejected():
     mesh = trimesh.creation.icosphere(subdivisions=1)
     faces, nv = np.asarray(mesh.faces), len(mesh.vertices)
     with pytest.raises(ValueError, match="not closed"):
-        MeshCurvature(faces[1:], nv)
+        curvature_solver([(nv, faces[1:])])
     flipped = faces.copy()
     flipped[0] = flipped[0, ::-1]
     with pytest.raises(ValueError, match="inconsistently oriented"):
-        MeshCurvature(flipped, nv)
+        curvature_solver([(nv, faces), (nv, flipped)])
     with pytest.raises(ValueError, match="belong to no face"):
-        MeshCurvature(faces, nv + 1)
+        curvature_solver([(nv + 1, faces)])
     with pytest.raises(ValueError, match="rings"):
-        MeshCurvature(faces, nv, rings=0)
+        curvature_solver([(nv, faces)], rings=0)
     box = trimesh.creation.box()                          # corners of valence 4 < 5 unknowns
     with pytest.raises(ValueError, match="increase rings"):
-        MeshCurvature(box.faces, len(box.vertices), rings=1)
-    with pytest.raises(ValueError, match="vertices"):
-        MeshCurvature(faces, nv, vertices=ti.Vector.field(3, ti.f64, nv + 1))
-    solver = MeshCurvature(faces[:, ::-1], nv)
+        curvature_solver([(len(box.vertices), box.faces)], rings=1)
+    with pytest.raises(ValueError, match="containers"):
+        curvature_solver([(nv, faces)], containers=[False, True])
+    solver = curvature_solver([(nv, faces[:, ::-1])])
     with pytest.raises(ValueError, match="inward"):
-        solver.set_vertices(mesh.vertices)
+        solver.layout.set_vertices(0, mesh.vertices)
 
 
 # ----------------------------------------------------------------------------- libigl cross-check

@@ -1,15 +1,17 @@
-"""MeshSDFGrid against brute force: the exact point-to-mesh distance by plane projection and
+"""MeshSDF against brute force: the exact point-to-mesh distance by plane projection and
 edge segments over all triangles (independent of Ericson's region tests), the sign from the
 generalised winding number (Van Oosterom & Strackee solid angles).  Meshes: an icosphere, a
 rotated box and a torus (module fixture), a rough noisy icosphere, a spiky star and a fanned
 tetrahedron (creases and tips where only the angle-weighted pseudo-normals give the right
-sign); then the same object after its vertices move."""
+sign); then the same object after its vertices move.  The icosphere, box and torus share one
+MeshSDF (concatenated fields, a grid each with its own spacing and band), as a scene's meshes do."""
 import numpy as np
 import pytest
 import taichi as ti
 import trimesh
 
-from taichi_tube.geometry.mesh_sdf import BAND, FAR_INSIDE, FAR_OUTSIDE, MeshSDFGrid
+from taichi_tube.geometry.mesh_layout import MeshLayout, write_rows
+from taichi_tube.geometry.mesh_sdf import BAND, FAR_INSIDE, FAR_OUTSIDE, MeshSDF
 
 
 # ----------------------------------------------------------------------------- references
@@ -67,11 +69,11 @@ def rotation(axis, angle):
 
 
 @ti.kernel
-def _closest_feature(grid: ti.template(), x: ti.types.ndarray(), phi: ti.types.ndarray(),
+def _closest_feature(sdf: ti.template(), m: ti.i32, x: ti.types.ndarray(), phi: ti.types.ndarray(),
                      normal: ti.types.ndarray(), closest: ti.types.ndarray(), tri: ti.types.ndarray(),
                      bary: ti.types.ndarray()):
     for i in range(x.shape[0]):
-        f, n, c, t, b = grid.closest_feature(ti.Vector([x[i, 0], x[i, 1], x[i, 2]]))
+        f, n, c, t, b = sdf.closest_feature(m, ti.Vector([x[i, 0], x[i, 1], x[i, 2]]))
         phi[i] = f
         tri[i] = t
         for d in ti.static(range(3)):
@@ -79,38 +81,72 @@ def _closest_feature(grid: ti.template(), x: ti.types.ndarray(), phi: ti.types.n
 
 
 @ti.kernel
-def _sample(grid: ti.template(), x: ti.types.ndarray(), phi: ti.types.ndarray(),
+def _sample(sdf: ti.template(), m: ti.i32, x: ti.types.ndarray(), phi: ti.types.ndarray(),
             normal: ti.types.ndarray(), in_band: ti.types.ndarray()):
     for i in range(x.shape[0]):
-        f, n, inb = grid.sample(ti.Vector([x[i, 0], x[i, 1], x[i, 2]]))
+        f, n, inb = sdf.sample(m, ti.Vector([x[i, 0], x[i, 1], x[i, 2]]))
         phi[i] = f
         in_band[i] = inb
         for d in ti.static(range(3)):
             normal[i, d] = n[d]
 
 
-def closest_feature(grid, x):
+class Mesh:
+    """Mesh m of an SDF and its (vertices, faces): ``grid`` its MeshGrid (lower, shape, band, far, ...)."""
+
+    def __init__(self, sdf, m, v, f):
+        self.sdf, self.m, self.v, self.f = sdf, m, v, f
+        self.grid = sdf.grids[m]
+
+    def set_vertices(self, v):
+        self.sdf.layout.set_vertices(self.m, v)
+
+    def build(self):
+        self.sdf.build(self.m)
+
+    def __getattr__(self, name):            # lower, upper, shape, spacing, band, far of its grid
+        return getattr(self.grid, name)
+
+
+def sdf_of(meshes):
+    """One MeshSDF over ``meshes = [(v, f, spacing, band, padding or None), ...]``, built; a Mesh each."""
+    layout = MeshLayout([(len(v), f) for v, f, _, _, _ in meshes])
+    grids = []
+    for v, f, spacing, band, padding in meshes:
+        pad = band + 2 * spacing if padding is None else padding
+        grids.append((v.min(axis=0) - pad, v.max(axis=0) + pad, spacing, band))
+    sdf = MeshSDF(layout, grids)
+    for m, (v, f, _, _, _) in enumerate(meshes):
+        layout.set_vertices(m, v)
+        sdf.build(m)
+    return [Mesh(sdf, m, v, f) for m, (v, f, _, _, _) in enumerate(meshes)]
+
+
+def single(v, f, spacing, band):
+    return sdf_of([(v, f, spacing, band, None)])[0]
+
+
+def closest_feature(mesh, x):
     out = dict(phi=np.zeros(len(x)), normal=np.zeros((len(x), 3)), closest=np.zeros((len(x), 3)),
                tri=np.zeros(len(x), dtype=np.int32), bary=np.zeros((len(x), 3)))
-    _closest_feature(grid, x, out["phi"], out["normal"], out["closest"], out["tri"], out["bary"])
+    _closest_feature(mesh.sdf, mesh.m, x, out["phi"], out["normal"], out["closest"], out["tri"], out["bary"])
+    out["tri"] = np.where(out["tri"] >= 0, out["tri"] - mesh.sdf.layout.face_begin[mesh.m], -1)   # local ids
     return out
 
 
-def sample(grid, x):
+def sample(mesh, x):
     phi, normal, in_band = np.zeros(len(x)), np.zeros((len(x), 3)), np.zeros(len(x), dtype=np.int32)
-    _sample(grid, x, phi, normal, in_band)
+    _sample(mesh.sdf, mesh.m, x, phi, normal, in_band)
     return phi, normal, in_band
 
 
-def nodes(grid):
-    axes = [grid.lower[d] + grid.spacing * np.arange(grid.shape[d]) for d in range(3)]
-    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+def nodes(mesh):
+    return mesh.grid.nodes()
 
 
-def node_fields(grid):
-    return dict(phi=grid.phi.to_numpy().ravel(), state=grid.state.to_numpy().ravel(),
-                tri=grid.tri.to_numpy().ravel(), closest=grid.closest.to_numpy().reshape(-1, 3),
-                bary=grid.bary.to_numpy().reshape(-1, 3), normal=grid.normal.to_numpy().reshape(-1, 3))
+def node_fields(mesh):
+    """Mesh m's node fields flattened to rows, tri in the mesh's own face numbering."""
+    return {name: a.reshape(mesh.grid.num_nodes, *a.shape[3:]) for name, a in mesh.sdf.node_fields(mesh.m).items()}
 
 
 # ----------------------------------------------------------------------------- meshes
@@ -168,11 +204,11 @@ MESHES = {"sphere": (sphere_mesh, 0.06, 0.15), "box": (box_mesh, 0.04, 0.08),
 
 @pytest.fixture(scope="module")
 def grids():
-    out = {}
-    for name, (make, spacing, band) in MESHES.items():
+    specs = []
+    for make, spacing, band in MESHES.values():
         v, f = make()
-        out[name] = (MeshSDFGrid.around(v, f, spacing, band, padding=band + 3 * spacing), v, f)
-    return out
+        specs.append((v, f, spacing, band, band + 3 * spacing))
+    return {name: (mesh, mesh.v, mesh.f) for name, mesh in zip(MESHES, sdf_of(specs))}
 
 
 def check_nodes(grid, v, f, rng, count, count_anywhere=None):
@@ -230,17 +266,18 @@ def test_rough_mesh_every_band_node(rng):
     """Every band node against brute force: the scatter's prisms (module docstring) miss no
     closest triangle at creases, saddles and dimples."""
     v, f = rough_mesh()
-    grid = MeshSDFGrid.around(v, f, 0.06, 0.1)
-    check_nodes(grid, v, f, rng, count=int(np.prod(grid.shape)), count_anywhere=3000)
+    grid = single(v, f, 0.06, 0.1)
+    check_nodes(grid, v, f, rng, count=grid.num_nodes, count_anywhere=3000)
 
 
 def test_star_band_nodes(rng):
     """Every band node of the star (and a sample of the rest): distance, state and sign."""
     v, f = star_mesh()
-    grid = MeshSDFGrid.around(v, f, 0.1, 0.2)
-    state = grid.state.to_numpy().ravel()
+    grid = single(v, f, 0.1, 0.2)
+    nf = node_fields(grid)
+    state = nf["state"]
     pick = np.union1d(np.flatnonzero(state == BAND), rng.choice(state.size, size=5000, replace=False))
-    x, phi, state = nodes(grid)[pick], grid.phi.to_numpy().ravel()[pick], state[pick]
+    x, phi, state = nodes(grid)[pick], nf["phi"][pick], state[pick]
     dist, _ = brute_closest(x, v[f])
     inside = winding_number(x, v[f]) > 0.5
     clear = np.abs(dist - grid.band) > 1e-9
@@ -256,7 +293,7 @@ def test_sphere_state_at_every_node(grids):
     tris = v[f] - centre
     sag = 1.0 - np.min(np.linalg.norm(tris.mean(axis=1), axis=1))     # deepest face centre
     r = np.linalg.norm(nodes(grid) - centre, axis=1)
-    state = grid.state.to_numpy().ravel()
+    state = node_fields(grid)["state"]
     assert np.all(state[r < 1.0 - sag - grid.band - 1e-9] == FAR_INSIDE)
     assert np.all(state[r > 1.0 + grid.band + 1e-9] == FAR_OUTSIDE)
     assert np.all(state[np.abs(r - 1.0) < grid.band - sag - 1e-9] == BAND)
@@ -271,10 +308,11 @@ def test_sharp_mesh_every_node(grids, name):
     else:
         m = trimesh.creation.box(extents=(0.8, 0.6, 0.5))
         v, f = tetrahedron_mesh() if name == "tetrahedron" else (m.vertices, m.faces)
-        grid = MeshSDFGrid.around(v, f, 0.05, 0.1)
+        grid = single(v, f, 0.05, 0.1)
     x = nodes(grid)
     inside = winding_number(x, v[f]) > 0.5
-    phi, state = grid.phi.to_numpy().ravel(), grid.state.to_numpy().ravel()
+    nf = node_fields(grid)
+    phi, state = nf["phi"], nf["state"]
     dist, _ = brute_closest(x, v[f])
     off = dist > 1e-12                                                # either sign on the surface
     np.testing.assert_array_equal((phi < 0)[off], inside[off])
@@ -328,8 +366,13 @@ def deformable_sphere(grids):
     grid.build()
 
 
-def test_deformation_rebuilds_same_object(deformable_sphere, rng):
+def test_deformation_rebuilds_same_object(deformable_sphere, grids, rng):
+    """Rebuilding the sphere (mesh 0 of the shared SDF) after its vertices move gives the moved mesh's
+    distances and leaves the other meshes' nodes and pseudo-normals as they were."""
     grid, v, f = deformable_sphere
+    others = [grids[name][0] for name in ("box", "torus")]
+    before = [node_fields(o) for o in others]
+    face_normals = grid.sdf.face_normal.to_numpy()[grid.sdf.layout.face_begin[1]:]
     centre = v.mean(axis=0)
     scaled = centre + 1.1 * (v - centre)
     u = v - centre
@@ -340,6 +383,10 @@ def test_deformation_rebuilds_same_object(deformable_sphere, rng):
         check_nodes(grid, moved, f, rng, count=300)
         x, dist, _ = points_in_band(grid, moved, f, rng, 200)
         np.testing.assert_allclose(np.abs(closest_feature(grid, x)["phi"]), dist, rtol=0, atol=1e-10)
+    for other, fields in zip(others, before):
+        for name, values in node_fields(other).items():
+            np.testing.assert_array_equal(values, fields[name])
+    np.testing.assert_array_equal(grid.sdf.face_normal.to_numpy()[grid.sdf.layout.face_begin[1]:], face_normals)
 
 
 def test_build_rejects_a_mesh_leaving_the_grid(deformable_sphere):
@@ -349,26 +396,34 @@ def test_build_rejects_a_mesh_leaving_the_grid(deformable_sphere):
         grid.build()
 
 
+def unbuilt(num_vertices, faces, lo, hi, spacing, band):
+    return MeshSDF(MeshLayout([(num_vertices, faces)]), [(lo, hi, spacing, band)])
+
+
 def test_bad_meshes_raise():
     v, f = sphere_mesh()
     lo, hi = v.min(axis=0) - 0.5, v.max(axis=0) + 0.5
     with pytest.raises(ValueError, match="not closed.*single face"):
-        MeshSDFGrid(len(v), f[1:], lo, hi, 0.1, 0.2)
+        unbuilt(len(v), f[1:], lo, hi, 0.1, 0.2)
     flipped = f.copy()
     flipped[0] = flipped[0, ::-1]
     with pytest.raises(ValueError, match="consistently oriented"):
-        MeshSDFGrid(len(v), flipped, lo, hi, 0.1, 0.2)
+        unbuilt(len(v), flipped, lo, hi, 0.1, 0.2)
     with pytest.raises(ValueError, match="not manifold"):
-        MeshSDFGrid(len(v), np.concatenate([f, f[:1]]), lo, hi, 0.1, 0.2)
+        unbuilt(len(v), np.concatenate([f, f[:1]]), lo, hi, 0.1, 0.2)
     with pytest.raises(ValueError, match="band"):
-        MeshSDFGrid(len(v), f, lo, hi, 0.1, 0.05)
+        unbuilt(len(v), f, lo, hi, 0.1, 0.05)
     with pytest.raises(ValueError, match="faces"):
-        MeshSDFGrid(len(v), f[:, :2], lo, hi, 0.1, 0.2)
+        unbuilt(len(v), f[:, :2], lo, hi, 0.1, 0.2)
 
 
 def test_inward_mesh_raises():
+    """Uploading inward faces is refused, and so is building from them when a solver wrote the
+    vertex field directly (the build's own check)."""
     v, f = box_mesh()
-    grid = MeshSDFGrid(len(v), f[:, ::-1], v.min(axis=0) - 0.5, v.max(axis=0) + 0.5, 0.2, 0.2)
-    grid.set_vertices(v)
+    sdf = unbuilt(len(v), f[:, ::-1], v.min(axis=0) - 0.5, v.max(axis=0) + 0.5, 0.2, 0.2)
     with pytest.raises(ValueError, match="inward"):
-        grid.build()
+        sdf.layout.set_vertices(0, v)
+    write_rows(sdf.layout.vertices, 0, v)
+    with pytest.raises(ValueError, match="inward"):
+        sdf.build(0)

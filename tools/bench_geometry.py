@@ -45,24 +45,24 @@ def ours(vertices, faces, h, spacing, frames):
     import taichi as ti
 
     from taichi_tube.boundary import tube
-    from taichi_tube.solids.mesh_solid import MeshSolid
-    mesh = MeshSolid(vertices, faces, h, spacing=spacing, boundary_values="grid",
-                     evaluate=tube.tube_func(2, 5.0, 1.0))
+    from taichi_tube.solids.mesh_set import MeshSet, MeshSpec
+    mesh = MeshSet([MeshSpec("mesh", vertices, faces, spacing=spacing, boundary_values="grid")], h,
+                   evaluate=tube.tube_func(2, 5.0, 1.0))
     center = vertices.mean(axis=0)
     phases = {"upload": [], "sdf": [], "curvature": [], "tube values": []}
     for frame in range(frames + 1):                     # frame 0 compiles
         x = center + (vertices - center) * (1.0 + 0.01 * np.sin(frame))
         t0 = time.perf_counter()
-        mesh.set_vertices(x)
+        mesh.set_vertices(0, x)
         ti.sync()
         t1 = time.perf_counter()
-        mesh.sdf.build(check=False)
+        mesh.sdf.build(0, check=False)
         ti.sync()
         t2 = time.perf_counter()
-        mesh.curvature.compute()
+        mesh.curvature.compute(0)
         ti.sync()
         t3 = time.perf_counter()
-        mesh._fill_node_values()
+        mesh._fill_node_values(0)
         ti.sync()
         t4 = time.perf_counter()
         if frame:
@@ -70,7 +70,7 @@ def ours(vertices, faces, h, spacing, frames):
                 phases[name].append(dt * 1e3)
     best = {k: min(v) for k, v in phases.items()}
     best["total"] = min(sum(f) for f in zip(*phases.values()))
-    return best, mesh.sdf.shape, mesh.spacing
+    return best, mesh.sdf.grids[0].shape, mesh.spacings[0]
 
 
 def main(argv=None):

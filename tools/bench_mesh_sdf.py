@@ -1,7 +1,8 @@
-"""Time MeshSDFGrid.build on icospheres and a torus: prints ms per build (no assertion).
+"""Time MeshSDF.build on icospheres and a torus: prints ms per build (no assertion).
 
 Geometry of Tube Maps §5 at a simulation's resolution: R = 1, h = 0.1 R, grid spacing
-0.5 h, band = h + spacing.  Rows: build (check on: reads back the mesh's bounding box and volume), build with
+0.5 h, band = h + spacing; all meshes in one MeshSDF (the kernels compile once, on the first mesh),
+each built on its own.  Rows: build (check on: reads back the mesh's bounding box and volume), build with
 check=False, its stages, the upload of new vertex positions, and closest_feature at points
 within h of the surface.  Median and min over --repeats calls (the min is the better
 estimate on a shared machine).
@@ -39,12 +40,12 @@ def main() -> None:
 
     runtime.init(arch=args.arch, precision=args.precision, cpu_threads=args.threads)
     import taichi as ti
-    from taichi_tube.geometry.mesh_sdf import BAND, MeshSDFGrid
+    from taichi_tube.geometry.mesh_sdf import BAND, MeshSDF
 
     @ti.kernel
-    def query(grid: ti.template(), x: ti.template(), out: ti.template()):
+    def query(sdf: ti.template(), m: ti.i32, x: ti.template(), out: ti.template()):
         for i in x:
-            phi, _, _, _, _ = grid.closest_feature(x[i])
+            phi, _, _, _, _ = sdf.closest_feature(m, x[i])
             out[i] = phi
 
     def timed(label, fn):
@@ -55,20 +56,21 @@ def main() -> None:
     print(f"R = 1, h = {args.h}, spacing = {spacing}, band = {band}; arch={args.arch}, "
           f"{args.precision}, threads={args.threads or 'all'}")
     rng = np.random.default_rng(0)
-    for label, v, f in meshes():
-        t0 = time.perf_counter()
-        grid = MeshSDFGrid.around(v, f, spacing, band)
-        first = time.perf_counter() - t0
-        in_band = int(np.sum(grid.state.to_numpy() == BAND))
-        print(f"{label}: {len(f)} faces, grid {grid.shape} = {np.prod(grid.shape)} nodes, "
-              f"{in_band} in band; construct + first build (compile) {first:.2f} s")
-        timed("build()", grid.build)
-        timed("build(check=False)", lambda: grid.build(check=False))
-        timed("  pseudo-normals", grid._pseudo_normals)
-        timed("  scatter", grid._scatter)
-        timed("  resolve band nodes", grid._resolve)
-        timed("  far-node signs", grid._sweep_far_signs)
-        timed("set_vertices (upload)", lambda: grid.set_vertices(v))
+    cases = list(meshes())
+    t0 = time.perf_counter()
+    sdf = MeshSDF.around([(v, f) for _, v, f in cases], spacing, band)
+    print(f"construct + first build of all {len(cases)} meshes (compiles once) {time.perf_counter() - t0:.2f} s")
+    for m, (label, v, f) in enumerate(cases):
+        grid = sdf.grids[m]
+        in_band = int(np.sum(sdf.node_fields(m)["state"] == BAND))
+        print(f"{label}: {len(f)} faces, grid {grid.shape} = {grid.num_nodes} nodes, {in_band} in band")
+        timed("build()", lambda: sdf.build(m))
+        timed("build(check=False)", lambda: sdf.build(m, check=False))
+        timed("  pseudo-normals", lambda: sdf._pseudo_normals(m))
+        timed("  scatter", lambda: sdf._scatter(m))
+        timed("  resolve band nodes", lambda: sdf._resolve(m))
+        timed("  far-node signs", lambda: sdf._sweep_far_signs(m))
+        timed("set_vertices (upload)", lambda: sdf.layout.set_vertices(m, v))
 
         pick = rng.integers(0, len(f), size=args.queries)
         w = rng.dirichlet(np.ones(3), size=args.queries)
@@ -80,7 +82,7 @@ def main() -> None:
         x = ti.Vector.field(3, runtime.real(), args.queries)
         out = ti.field(runtime.real(), args.queries)
         x.from_numpy(x_np.astype(runtime.np_real()))
-        timed(f"closest_feature x{args.queries}", lambda: query(grid, x, out))
+        timed(f"closest_feature x{args.queries}", lambda: query(sdf, m, x, out))
 
 
 if __name__ == "__main__":

@@ -6,11 +6,11 @@ A unit sphere (R = 1) is meshed ever finer (icosphere subdivisions, UV spheres: 
 irregularly (an icosphere with vertices jittered along the surface, anisotropic UV spheres: Fig. 14).
 Particles sit at d/h in [0, 1] from the TRUE sphere along 8 random directions; the reference is the
 exact analytic-sphere value of Eq. 8 (taichi_tube.reference.ground_truth.rho_b_sphere). Every method
-reads the same mesh grid (MeshSolid: narrow-band SDF at --spacing x h, quadric-fit curvature):
+reads the same mesh grid (one MeshSet for all meshes: narrow-band SDF at --spacing x h, quadric-fit curvature):
   planar           order 0 from the mesh distance (the flat faces)
   tube (a) flat    order 2 per particle, distance to the flat faces
   tube (a) smooth  order 2 per particle, distance corrected toward the smooth surface (default)
-  tube (b) grid    order 2 values cached at the grid nodes, Catmull-Rom interpolated
+  tube (b) grid    order 2 values cached at the grid nodes, cubic Hermite interpolated
   quadrature n=50  Koschier & Bender 2017 on the grid's (trilinear) SDF of the mesh
 Prints max and mean abs error (rho0 = 1) and the mean curvature error of each mesh; writes CSV + PNG.
 """
@@ -45,36 +45,40 @@ def meshes(quick):
     return fig10 + fig14
 
 
-def evaluate_mesh(vertices, faces, h, spacing, points):
-    """Each method's rho_B at `points` on one MeshSolid (one compile per mesh)."""
+def evaluate_meshes(meshes, h, spacing, points):
+    """Each method's rho_B at `points` on every mesh [(vertices, faces)], all in one MeshSet (one compile):
+    a list of ({method: values}, H, K) per mesh."""
     import taichi as ti
 
     from taichi_tube.boundary import tube
     from taichi_tube.boundary.density_map import DensityMapQuadrature
-    from taichi_tube.solids.mesh_solid import MeshSolid
+    from taichi_tube.solids.mesh_set import MeshSet, MeshSpec
 
     real = runtime.real()
     order2, planar = tube.tube_func(2, 5.0, 1.0), tube.tube_func(0, 5.0, None)
-    mesh = MeshSolid(vertices, faces, h, spacing=spacing * h, boundary_values="grid", evaluate=order2)
-    mesh.refresh()
+    mesh_set = MeshSet([MeshSpec(f"mesh {m}", v, f, spacing=spacing * h, boundary_values="grid")
+                        for m, (v, f) in enumerate(meshes)], h, evaluate=order2)
+    for m in range(mesh_set.num_meshes):
+        mesh_set.refresh(m)
     quad = DensityMapQuadrature(50)
     n = len(points)
     x = ti.Vector.field(3, real, n)
     out = ti.Vector.field(len(METHODS) + 2, real, n)
+    which = ti.field(ti.i32, ())                   # the mesh the quadrature's distance function reads
     x.from_numpy(points)
 
     @ti.func
     def mesh_phi(p):
-        phi, _, _ = mesh.sdf.sample(p)
+        phi, _, _ = mesh_set.sdf.sample(which[None], p)
         return phi
 
     @ti.kernel
-    def closed_forms(smooth: ti.i32):
+    def closed_forms(m: ti.i32, smooth: ti.i32):
         for i in x:
-            phi, normal, closest, H, K, sharp = mesh.query(x[i])
+            phi, normal, closest, H, K, sharp, tri, bary = mesh_set.query(m, x[i])
             if smooth:
                 out[i][2], _ = order2(phi, H, K, h)
-                out[i][3], _ = mesh.cached_value(x[i])
+                _, out[i][3], _ = mesh_set.cached_value(m, x[i])
                 out[i][5] = H
                 out[i][6] = K
             else:
@@ -86,13 +90,17 @@ def evaluate_mesh(vertices, faces, h, spacing, points):
         for i in x:
             out[i][4] = quad.evaluate(x[i], h, mesh_phi)
 
-    mesh.smooth[None] = 0
-    closed_forms(0)
-    mesh.smooth[None] = 1
-    closed_forms(1)
-    quadrature()
-    o = out.to_numpy()
-    return {m: o[:, k] for k, m in enumerate(METHODS)}, o[:, 5], o[:, 6]
+    results = []
+    for m in range(mesh_set.num_meshes):
+        mesh_set.smooth[m] = 0
+        closed_forms(m, 0)
+        mesh_set.smooth[m] = 1
+        closed_forms(m, 1)
+        which[None] = m
+        quadrature()
+        o = out.to_numpy()
+        results.append(({name: o[:, k] for k, name in enumerate(METHODS)}, o[:, 5], o[:, 6]))
+    return results
 
 
 def main(argv=None):
@@ -116,8 +124,9 @@ def main(argv=None):
     print(f"h/R = {h}, grid spacing {args.spacing} h, max abs error of rho_B over d/h in [0, 1] "
           f"(rho0 = 1) against the analytic sphere")
     print(f"{'mesh':<22}{'faces':>8}" + "".join(f"{m:>17}" for m in METHODS) + f"{'mean|dH|R':>11}{'mean|dK|R2':>11}")
-    for name, figure, (vertices, faces) in meshes(args.quick):
-        values, H, K = evaluate_mesh(vertices, faces, h, args.spacing, points)
+    cases = meshes(args.quick)
+    results = evaluate_meshes([mesh for _, _, mesh in cases], h, args.spacing, points)
+    for (name, figure, (vertices, faces)), (values, H, K) in zip(cases, results):
         row = dict(mesh=name, figure=figure, faces=len(faces), h_over_R=h, spacing_over_h=args.spacing,
                    mean_abs_dH_R=float(np.mean(np.abs(H - 1.0))), mean_abs_dK_R2=float(np.mean(np.abs(K - 1.0))))
         for m in METHODS:

@@ -35,6 +35,22 @@ class TubeMapsBoundary(BoundaryMethod):
         self.near_boundary[None] = 0
         self._update()
 
+    @ti.func
+    def _entry_value(self, s, x):
+        """(phi, closest, rho_B, grad rho_B, wall velocity) of entry s at x: from the Tube Map values
+        cached on a mesh's grid (boundary_values: grid, x inside it; no closest-triangle search), else
+        the closed form at the entry's exact d, H, K (order 0 at sharp points); rho_B = 0 beyond reach."""
+        found, phi, closest, value, g, vb = self.solids.cached_value(s, x)
+        if not found:
+            phi, normal, closest, H, K, sharp, vb = self.solids.query(s, x)
+            if phi < self.reach:
+                if sharp:
+                    H = 0.0 * H
+                    K = 0.0 * K
+                value, slope = self.evaluate(phi, H, K, self.h)
+                g = slope * normal
+        return phi, closest, value, g, vb
+
     @ti.kernel
     def _update(self):
         for i in range(self.p.n[None]):
@@ -47,19 +63,9 @@ class TubeMapsBoundary(BoundaryMethod):
             closest_point = x
             near_faces = 0                       # entries within reach of an edge correction
             for s in range(self.solids.num_entries):
-                phi, normal, closest, H, K, sharp, vb = self.solids.query(s, x)
+                phi, closest, value, g, vb = self._entry_value(s, x)
                 if phi < self.reach:
                     near_faces += 1
-                if phi < self.reach:
-                    if sharp:
-                        H = 0.0 * H
-                        K = 0.0 * K
-                    value, slope = self.evaluate(phi, H, K, self.h)
-                    g = slope * normal
-                    if ti.static(self.solids.has_grid_values):       # Tube Map values cached on a grid
-                        found, cached, cached_grad = self.solids.cached_value(s, x)
-                        if found:
-                            value, g = cached, cached_grad
                     rho_b += value
                     grad += g
                     vb_dot_grad += vb.dot(g)

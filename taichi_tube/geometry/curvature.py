@@ -27,11 +27,11 @@ points' RMS radius before the 5x5 normal equations are solved by Cholesky (libig
 the full system), and the neighbourhood is always the k-ring (libigl's default
 ``radius=5`` k-ring is wider).
 
-Topology (faces, k-rings, vertex-corner incidence) is built once in numpy; vertex positions
-live in a Taichi field that may be shared with other solvers (``vertices=``), so a
-deforming mesh is refreshed each frame by calling :meth:`MeshCurvature.compute` again.
-Faces must form a closed, consistently oriented mesh with outward normals (positive
-signed volume), for containers too.
+Topology (k-rings, vertex-corner incidence) is built once in numpy for every mesh of a
+:class:`~taichi_tube.geometry.mesh_layout.MeshLayout` and concatenated (global vertex ids); vertex
+positions and faces are the layout's fields, shared with the SDF grids, so a deforming mesh m is
+refreshed each frame by calling :meth:`MeshCurvature.compute` (m) again.  Faces must form closed,
+consistently oriented meshes with outward normals (positive signed volume), for containers too.
 """
 import numpy as np
 import taichi as ti
@@ -165,103 +165,95 @@ def tangent_frame(n):
 
 @ti.data_oriented
 class MeshCurvature:
-    """Per-vertex H, K (seen from the fluid) and angle-weighted unit normals (into the fluid).
+    """Per-vertex H, K (seen from the fluid) and angle-weighted unit normals (into the fluid) of every
+    mesh of a :class:`~taichi_tube.geometry.mesh_layout.MeshLayout` (vertices and faces shared with the
+    layout, e.g. with the SDF grids), in fields over all vertices.
 
-    ``faces``: (F, 3) closed, outward-oriented triangles; ``num_vertices``: vertex count;
-    ``rings``: neighbourhood size of the quadric fit; ``container``: fluid inside the mesh;
-    ``vertices``: an existing ``ti.Vector.field(3, ...)`` of shape (num_vertices,) to read
-    positions from (shared with e.g. the SDF grid); by default a field is made here, filled
-    with :meth:`set_vertices`.  Call :meth:`compute` after every change of the positions.
+    ``rings``: neighbourhood size of the quadric fit; ``containers``: per mesh, fluid inside it
+    (default none).  Call :meth:`compute` (m) after every change of mesh m's positions; it reads and
+    writes mesh m's vertex range only, with the same compiled kernels for every mesh.
     """
 
-    def __init__(self, faces, num_vertices: int, rings: int = 2, container: bool = False,
-                 vertices=None):
-        num_vertices = int(num_vertices)
-        faces = check_closed_mesh(faces, num_vertices)
+    def __init__(self, layout, rings: int = 2, containers=None):
         if int(rings) != rings or rings < 1:
             raise ValueError(f"rings: the fit neighbourhood must be a positive integer k-ring (got {rings})")
-        if vertices is not None and (not isinstance(vertices, ti.MatrixField) or vertices.n != 3
-                                     or vertices.m != 1 or vertices.shape != (num_vertices,)):
-            raise ValueError(f"vertices: expected a ti.Vector.field(3, ...) of shape ({num_vertices},), "
-                             f"got {vertices!r}")
-        ring_ptr, ring_idx = k_ring(faces, num_vertices, int(rings))
-        sizes = np.diff(ring_ptr)
-        if sizes.min() < N_COEFF:
-            raise ValueError(f"rings: vertex {int(np.argmin(sizes))} has only {sizes.min()} neighbours "
-                             f"within {rings} rings, the quadric fit needs {N_COEFF}; increase rings or refine the mesh")
-        corner_ptr, corner_others = vertex_corners(faces, num_vertices)
+        containers = [False] * layout.num_meshes if containers is None else [bool(c) for c in containers]
+        if len(containers) != layout.num_meshes:
+            raise ValueError(f"containers: expected one flag per mesh ({layout.num_meshes}), got {len(containers)}")
+        ring_ptr, ring_idx, corner_ptr, corner_others = [np.zeros(1, np.int64)], [], [np.zeros(1, np.int64)], []
+        for m, faces in enumerate(layout.faces_np):
+            nv, base = layout.vertex_count(m), layout.vertex_begin[m]
+            faces = check_closed_mesh(faces, nv)
+            ptr, idx = k_ring(faces, nv, int(rings))
+            sizes = np.diff(ptr)
+            if sizes.min() < N_COEFF:
+                raise ValueError(f"rings: vertex {int(np.argmin(sizes))} of mesh {m} has only {sizes.min()} "
+                                 f"neighbours within {rings} rings, the quadric fit needs {N_COEFF}; increase "
+                                 f"rings or refine the mesh")
+            cptr, others = vertex_corners(faces, nv)
+            ring_ptr.append(ptr[1:] + ring_ptr[-1][-1])
+            ring_idx.append(idx + base)
+            corner_ptr.append(cptr[1:] + corner_ptr[-1][-1])
+            corner_others.append(others + base)
+        ring_ptr, ring_idx = np.concatenate(ring_ptr), np.concatenate(ring_idx)
+        corner_ptr, corner_others = np.concatenate(corner_ptr), np.concatenate(corner_others)
 
-        self.num_vertices = num_vertices
-        self.num_faces = len(faces)
+        self.layout = layout
         self.rings = int(rings)
-        self.container = bool(container)
-        self._side = -1.0 if self.container else 1.0     # normal = side * outward normal
+        self.containers = containers
         real = runtime.real()
-        self.vertices = vertices if vertices is not None else ti.Vector.field(3, real, num_vertices)
-        self.faces = ti.Vector.field(3, ti.i32, self.num_faces)
-        self.H = ti.field(real, num_vertices)
-        self.K = ti.field(real, num_vertices)
-        self.normal = ti.Vector.field(3, real, num_vertices)
-        self._ring_ptr = ti.field(ti.i32, num_vertices + 1)
+        nv = layout.num_vertices
+        self.H = ti.field(real, nv)
+        self.K = ti.field(real, nv)
+        self.normal = ti.Vector.field(3, real, nv)
+        self._side = ti.field(real, layout.num_meshes)     # normal = side * outward normal
+        self._ring_ptr = ti.field(ti.i32, nv + 1)
         self._ring_idx = ti.field(ti.i32, len(ring_idx))
-        self._corner_ptr = ti.field(ti.i32, num_vertices + 1)
+        self._corner_ptr = ti.field(ti.i32, nv + 1)
         self._corner_others = ti.Vector.field(2, ti.i32, len(corner_others))
-        self.faces.from_numpy(faces.astype(np.int32))
+        self._side.from_numpy(np.where(containers, -1.0, 1.0).astype(runtime.np_real()))
         self._ring_ptr.from_numpy(ring_ptr.astype(np.int32))
         self._ring_idx.from_numpy(ring_idx.astype(np.int32))
         self._corner_ptr.from_numpy(corner_ptr.astype(np.int32))
         self._corner_others.from_numpy(corner_others.astype(np.int32))
-        self._faces_np = faces
 
-    def set_vertices(self, points) -> None:
-        """Upload (V, 3) positions; checks they are finite and the faces point outward."""
-        p = np.asarray(points, dtype=np.float64)
-        if p.shape != (self.num_vertices, 3) or not np.all(np.isfinite(p)):
-            raise ValueError(f"points: expected finite positions of shape ({self.num_vertices}, 3), "
-                             f"got shape {p.shape}")
-        tri = p[self._faces_np]
-        volume = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0
-        if not volume > 0.0:
-            raise ValueError(f"points: the mesh has signed volume {volume:.3g} <= 0, its faces point "
-                             "inward; reverse them (faces[:, ::-1]); for fluid inside use container=True")
-        self.vertices.from_numpy(p.astype(runtime.np_real()))
+    def compute(self, m: int) -> None:
+        """Refresh mesh m's normal, H, K from its current vertex positions (same kernels for every mesh)."""
+        self._compute_normals(m)
+        self._compute_curvature(m)
 
-    def compute(self) -> None:
-        """Refresh normal, H, K from the current vertex positions (same kernels every frame)."""
-        self._compute_normals()
-        self._compute_curvature()
-
-    def to_numpy(self):
-        """(H (V,), K (V,), normal (V, 3)) as numpy arrays."""
-        return self.H.to_numpy(), self.K.to_numpy(), self.normal.to_numpy()
+    def to_numpy(self, m: int):
+        """Mesh m's (H (V,), K (V,), normal (V, 3)) as numpy arrays."""
+        return tuple(self.layout.rows(f, m) for f in (self.H, self.K, self.normal))
 
     @ti.func
     def interpolate(self, tri, bary):
-        """(H, K, unit normal) at the point of face ``tri`` with barycentric coordinates ``bary``."""
-        f = self.faces[tri]
+        """(H, K, unit normal) at the point of (global) face ``tri`` with barycentric coordinates ``bary``."""
+        f = self.layout.faces[tri]
         h = bary[0] * self.H[f[0]] + bary[1] * self.H[f[1]] + bary[2] * self.H[f[2]]
         k = bary[0] * self.K[f[0]] + bary[1] * self.K[f[1]] + bary[2] * self.K[f[2]]
         n = bary[0] * self.normal[f[0]] + bary[1] * self.normal[f[1]] + bary[2] * self.normal[f[2]]
         return h, k, n / ti.max(n.norm(), _TINY)
 
     @ti.kernel
-    def _compute_normals(self):
-        for i in range(self.num_vertices):
-            self.normal[i] = self._angle_weighted_normal(i) * self._side
+    def _compute_normals(self, m: ti.i32):
+        side = self._side[m]
+        for i in range(self.layout.vertex_offset[m], self.layout.vertex_offset[m + 1]):
+            self.normal[i] = self._angle_weighted_normal(i) * side
 
     @ti.kernel
-    def _compute_curvature(self):
-        for i in range(self.num_vertices):
+    def _compute_curvature(self, m: ti.i32):
+        for i in range(self.layout.vertex_offset[m], self.layout.vertex_offset[m + 1]):
             self.H[i], self.K[i] = self._fit(i)
 
     @ti.func
     def _angle_weighted_normal(self, i):
         """Sum over incident triangles of (corner angle) x (unit face normal), normalised."""
-        p = self.vertices[i]
+        p = self.layout.vertices[i]
         acc = ti.Vector([0.0, 0.0, 0.0])
         for s in range(self._corner_ptr[i], self._corner_ptr[i + 1]):
-            e1 = self.vertices[self._corner_others[s][0]] - p
-            e2 = self.vertices[self._corner_others[s][1]] - p
+            e1 = self.layout.vertices[self._corner_others[s][0]] - p
+            e2 = self.layout.vertices[self._corner_others[s][1]] - p
             cross = e1.cross(e2)
             length = cross.norm()
             acc += ti.atan2(length, e1.dot(e2)) * cross / ti.max(length, _TINY)
@@ -271,14 +263,15 @@ class MeshCurvature:
     def _fit(self, i):
         """Least-squares quadric over the k-ring of vertex i in the frame (t1, t2, n_i); (H, K).
         Ring vertices with n_j . n_i <= 0 are left out unless fewer than N_COEFF remain."""
+        vertices = ti.static(self.layout.vertices)
         n = self.normal[i]
         t1, t2 = tangent_frame(n)
-        p = self.vertices[i]
+        p = vertices[i]
         begin, end = self._ring_ptr[i], self._ring_ptr[i + 1]
         facing, facing_r2, all_r2 = 0, 0.0 * p[0], 0.0 * p[0]
         for s in range(begin, end):
             j = self._ring_idx[s]
-            d2 = (self.vertices[j] - p).norm_sqr()
+            d2 = (vertices[j] - p).norm_sqr()
             all_r2 += d2
             if self.normal[j].dot(n) > 0.0:
                 facing += 1
@@ -291,7 +284,7 @@ class MeshCurvature:
         for s in range(begin, end):
             j = self._ring_idx[s]
             if use_all or self.normal[j].dot(n) > 0.0:
-                q = (self.vertices[j] - p) * inv_scale
+                q = (vertices[j] - p) * inv_scale
                 u, v = q.dot(t1), q.dot(t2)
                 row = ti.Vector([u * u, u * v, v * v, u, v])
                 normal_matrix += row.outer_product(row)

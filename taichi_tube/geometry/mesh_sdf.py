@@ -1,31 +1,34 @@
-"""Narrow-band signed distance grid of a closed triangle mesh, built in Taichi (paper §5).
+"""Narrow-band signed distance grids of closed triangle meshes, built in Taichi (paper §5).
 
-The solid's surface is a closed, consistently oriented (outward) triangle mesh whose vertex
-positions live in a Taichi field (:attr:`MeshSDFGrid.vertices`).  Connectivity is fixed: its
-topology (edges, vertex rings) is computed once in numpy at construction; every
-:meth:`MeshSDFGrid.build` recomputes everything else from the current positions with the
-same compiled kernels, so a deforming mesh is refreshed by writing new positions and
-calling ``build()`` again.
+Every mesh of a scene lives in one :class:`~taichi_tube.geometry.mesh_layout.MeshLayout` (vertices and
+faces concatenated, per-mesh offsets), and :class:`MeshSDF` keeps one grid per mesh in shared 1-D node
+fields with small per-mesh fields (node offset, lower corner, shape, spacing, band), so its kernels
+compile once for any number of meshes.  Connectivity is fixed: its topology (edges, vertex rings) is
+computed once in numpy at construction; :meth:`MeshSDF.build` (m) recomputes everything else of mesh m
+from its current positions (the kernels get mesh m's face, vertex and node ranges), so a deforming mesh
+is refreshed by writing new positions and calling ``build(m)`` again, and the other meshes are untouched.
 
-Grid: nodes ``lower + spacing * (i, j, k)``, ``n = ceil((upper - lower) / spacing) + 1``
-per axis (the last node at or beyond ``upper``), in the solid's body frame.  Per node:
+Grid of mesh m: nodes ``lower + spacing * (i, j, k)``, ``n = ceil((upper - lower) / spacing) + 1`` per
+axis (the last node at or beyond ``upper``), in the solid's body frame, stored in rows
+``node_begin + (i n_y + j) n_z + k`` (:class:`MeshGrid`).  Per node:
 
 - ``phi``   signed distance to the *mesh* (> 0 outside = in the fluid, < 0 inside); exact
             (to rounding) for band nodes, ``+-(band + spacing)`` for far nodes;
 - ``state`` ``BAND`` (``|phi| <= band``), ``FAR_OUTSIDE`` or ``FAR_INSIDE``;
-- ``tri``   id of the triangle holding the closest point, -1 for far nodes (ties: any one);
+- ``tri``   global id of the triangle holding the closest point, -1 for far nodes (ties: any one);
 - ``closest``, ``bary``  the closest point and its barycentrics in ``tri`` (far: the node, 0);
 - ``normal`` unit grad phi of the mesh SDF, ``sign * (x - x*) / |x - x*|``, or the closest
             feature's pseudo-normal where the node lies on the surface (far nodes: 0).
 
-Build, all in Taichi:
+Build of mesh m, all in Taichi:
 1. face normals and corner angles; angle-weighted vertex pseudo-normals and edge
    pseudo-normals (sum of the two face normals), Baerentzen & Aanaes (2005);
-2. scatter, parallel over triangles: each node within ``band`` of a triangle t that t can be
+2. scatter, parallel over mesh m's triangles: each node within ``band`` of a triangle t that t can be
    closest to gets the key ``quantised distance << id_bits | t`` by ``atomic_min`` (one pass;
    the winner is the closest triangle up to a distance quantum ``band / 2^(62 - id_bits)``,
-   far below rounding).  Which nodes t can be closest to: if x* on t is the closest point of
-   x, then x - x* lies in the normal cone at x*, and that lies in +-cone(normals of the faces
+   far below rounding; t and id_bits are mesh m's own, so a mesh's grid is the same bit for bit
+   whichever meshes share the fields).  Which nodes t can be closest to: if x* on t is the closest
+   point of x, then x - x* lies in the normal cone at x*, and that lies in +-cone(normals of the faces
    at x*'s feature).  For a face that is n; for an edge, the 2D wedge of its two normals; for
    a vertex, were neither +-(x - x*) in the cone of its face normals, these would lie in a
    half-space {u . n >= 0} with u normal to x - x*, and the fan of edges e, all in the
@@ -44,15 +47,17 @@ Build, all in Taichi:
    node before it.  This is exact because ``band >= spacing``: a grid segment that crosses
    the surface has both ends within ``spacing`` of it, i.e. both in the band.
 
-The mesh must be closed (watertight, every edge shared by exactly two faces) and
-consistently oriented; the constructor raises a ``ValueError`` otherwise, and ``build()``
-raises if the enclosed volume is negative (faces oriented inward) or the mesh leaves the grid.
+Each mesh must be closed (watertight, every edge shared by exactly two faces) and
+consistently oriented; the constructor raises a ``ValueError`` otherwise, and ``build(m)``
+raises if the enclosed volume is negative (faces oriented inward) or the mesh leaves its grid.
 
-Queries (``@ti.func``, for kernels elsewhere): :meth:`MeshSDFGrid.sample` interpolates the
-node fields trilinearly (cheap, O(spacing^2) accurate); :meth:`MeshSDFGrid.closest_feature`
+Queries (``@ti.func``, for kernels elsewhere, mesh index m at run time): :meth:`MeshSDF.sample`
+interpolates the node fields trilinearly (cheap, O(spacing^2) accurate); :meth:`MeshSDF.closest_feature`
 returns the exact distance to the mesh, its closest point, triangle and barycentrics.
-Memory: 96 bytes per node in f64 (56 in f32), plus the mesh.
+Memory: 96 bytes per node in f64 (56 in f32), plus the meshes.
 """
+from dataclasses import dataclass
+
 import numpy as np
 import taichi as ti
 
@@ -179,192 +184,277 @@ def mesh_topology(faces: np.ndarray, num_vertices: int) -> dict:
                 corner_offsets=corner_offsets, corners=corners)
 
 
-@ti.data_oriented
-class MeshSDFGrid:
-    """Narrow-band signed distance grid of a closed triangle mesh with Taichi-resident vertices.
+def concatenated_topology(layout) -> dict:
+    """:func:`mesh_topology` of every mesh of a :class:`MeshLayout`, concatenated with global ids
+    (faces, edges, vertices, corners ``3 * face + k``) and ``edge_begin`` (M + 1) per mesh."""
+    parts = [mesh_topology(f, layout.vertex_count(m)) for m, f in enumerate(layout.faces_np)]
+    edge_begin = np.concatenate([[0], np.cumsum([p["edge_faces"].shape[0] for p in parts])]).astype(np.int64)
+    corner_base = 3 * layout.face_begin
+    return dict(
+        edge_begin=edge_begin,
+        face_edges=np.concatenate([p["face_edges"] + edge_begin[m] for m, p in enumerate(parts)]),
+        edge_faces=np.concatenate([p["edge_faces"] + layout.face_begin[m] for m, p in enumerate(parts)]),
+        corner_offsets=np.concatenate([p["corner_offsets"][:-1] + corner_base[m] for m, p in enumerate(parts)]
+                                      + [[corner_base[-1]]]),
+        corners=np.concatenate([p["corners"] + corner_base[m] for m, p in enumerate(parts)]))
 
-    Parameters: ``num_vertices``; ``faces`` (F, 3) ints, counter-clockwise seen from outside;
-    ``lower``, ``upper`` (3,) the box the grid covers (body frame; the mesh must stay strictly
-    inside); ``spacing`` the node spacing; ``band`` the half-width of the band of exact
-    distances, ``band >= spacing`` (queries within ``q`` of the surface need
-    ``band >= q + spacing``, e.g. ``band = h + spacing``).
+
+@dataclass(frozen=True)
+class MeshGrid:
+    """Where mesh m's grid lies (body frame) and which rows of the flattened node fields are its nodes:
+    node (i, j, k) is row ``node_begin + (i * shape[1] + j) * shape[2] + k``."""
+    lower: np.ndarray
+    upper: np.ndarray            # the last node, >= the upper asked for
+    shape: tuple
+    spacing: float
+    band: float
+    node_begin: int
+
+    @property
+    def far(self) -> float:
+        """|phi| stored at far nodes."""
+        return self.band + self.spacing
+
+    @property
+    def num_nodes(self) -> int:
+        return int(np.prod(self.shape))
+
+    @property
+    def node_end(self) -> int:
+        return self.node_begin + self.num_nodes
+
+    def nodes(self) -> np.ndarray:
+        """Positions of the nodes (num_nodes, 3) in row order."""
+        axes = [self.lower[d] + self.spacing * np.arange(self.shape[d]) for d in range(3)]
+        return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def _grid_of(m: int, lower, upper, spacing, band, node_begin: int) -> MeshGrid:
+    lower = np.asarray(lower, dtype=np.float64)
+    upper = np.asarray(upper, dtype=np.float64)
+    if lower.shape != (3,) or upper.shape != (3,) or not np.all(np.isfinite(np.r_[lower, upper])):
+        raise ValueError(f"lower, upper (mesh {m}): expected 3 finite numbers each, got {lower!r}, {upper!r}")
+    spacing, band = float(spacing), float(band)
+    if not (np.isfinite(spacing) and spacing > 0):
+        raise ValueError(f"spacing (mesh {m}): must be a positive length, got {spacing!r}")
+    if not (np.isfinite(band) and band >= spacing):
+        raise ValueError(f"band (mesh {m}): must be >= spacing = {spacing} (far-node signs rely on it), "
+                         f"got {band!r}")
+    if np.any(upper - lower < spacing):
+        raise ValueError(f"upper (mesh {m}): must exceed lower by at least one spacing per axis, "
+                         f"got {lower} .. {upper}")
+    shape = tuple(int(n) for n in np.ceil((upper - lower) / spacing - 1e-9).astype(np.int64) + 1)
+    return MeshGrid(lower, lower + spacing * (np.array(shape) - 1), shape, spacing, band, node_begin)
+
+
+@ti.data_oriented
+class MeshSDF:
+    """Narrow-band signed distance grids of all meshes of a :class:`MeshLayout`, one grid per mesh.
+
+    ``grids``: one ``(lower, upper, spacing, band)`` per mesh: the box its grid covers (body frame; the
+    mesh must stay strictly inside), the node spacing and the half-width of the band of exact distances,
+    ``band >= spacing`` (queries within ``q`` of the surface need ``band >= q + spacing``, e.g.
+    ``band = h + spacing``).  Node fields are 1-D over the nodes of all grids (:class:`MeshGrid` says
+    which rows are mesh m's); ``tri`` holds global triangle ids.  :meth:`build` (m) refreshes mesh m alone.
     """
 
-    def __init__(self, num_vertices: int, faces, lower, upper, spacing: float, band: float):
-        num_vertices = int(num_vertices)
-        if num_vertices < 4:
-            raise ValueError(f"num_vertices: a closed mesh needs at least 4 vertices (got {num_vertices})")
-        faces = np.asarray(faces)
-        if (faces.ndim != 2 or faces.shape[1] != 3 or faces.shape[0] < 4
-                or not np.issubdtype(faces.dtype, np.integer)):
-            raise ValueError(f"faces: expected an (F, 3) integer array with F >= 4, "
-                             f"got {faces.dtype} {faces.shape}")
-        faces = faces.astype(np.int64)
-        if faces.min() < 0 or faces.max() >= num_vertices:
-            raise ValueError(f"faces: vertex indices must lie in [0, num_vertices = {num_vertices}), "
-                             f"got [{faces.min()}, {faces.max()}]")
-        if np.any((faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 2] == faces[:, 0])):
-            raise ValueError("faces: some faces repeat a vertex index (degenerate triangles); remove them")
-        lower = np.asarray(lower, dtype=np.float64)
-        upper = np.asarray(upper, dtype=np.float64)
-        if lower.shape != (3,) or upper.shape != (3,) or not np.all(np.isfinite(np.r_[lower, upper])):
-            raise ValueError(f"lower, upper: expected 3 finite numbers each, got {lower!r}, {upper!r}")
-        spacing, band = float(spacing), float(band)
-        if not (np.isfinite(spacing) and spacing > 0):
-            raise ValueError(f"spacing: must be a positive length, got {spacing!r}")
-        if not (np.isfinite(band) and band >= spacing):
-            raise ValueError(f"band: must be >= spacing = {spacing} (far-node signs rely on it), "
-                             f"got {band!r}")
-        if np.any(upper - lower < spacing):
-            raise ValueError(f"upper: must exceed lower by at least one spacing per axis, "
-                             f"got {lower} .. {upper}")
-        topo = mesh_topology(faces, num_vertices)
-        shape = tuple(int(n) for n in np.ceil((upper - lower) / spacing - 1e-9).astype(np.int64) + 1)
-
-        self.num_vertices, self.num_faces = num_vertices, faces.shape[0]
-        self.shape = shape
-        self.lower = lower
-        self.upper = lower + spacing * (np.array(shape) - 1)   # the last node, >= the upper asked for
-        self.spacing, self.band = spacing, band
-        self.far = band + spacing                      # |phi| stored at far nodes
-        self._lower = [float(v) for v in lower]        # compile-time constants for the kernels
-        self._normal_tol = spacing * (1e-9 if runtime.precision() == "f64" else 1e-4)
-        self._clip_pad = 1e-3 * spacing                # scatter prisms grown against rounding
-        self._id_bits = max(1, (self.num_faces - 1).bit_length())
-        self._key_scale = float(2 ** (62 - self._id_bits) - 1) / band
+    def __init__(self, layout, grids):
+        grids = list(grids)
+        if len(grids) != layout.num_meshes:
+            raise ValueError(f"grids: expected one (lower, upper, spacing, band) per mesh ({layout.num_meshes}), "
+                             f"got {len(grids)}")
+        for m in range(layout.num_meshes):
+            if layout.vertex_count(m) < 4 or layout.face_count(m) < 4:
+                raise ValueError(f"faces (mesh {m}): a closed mesh needs at least 4 vertices and 4 faces "
+                                 f"(got {layout.vertex_count(m)}, {layout.face_count(m)})")
+            f = layout.faces_np[m]
+            if np.any((f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])):
+                raise ValueError(f"faces (mesh {m}): some faces repeat a vertex index (degenerate triangles); "
+                                 f"remove them")
+        topo = concatenated_topology(layout)
+        self.layout = layout
+        self.grids = []
+        for m, (lower, upper, spacing, band) in enumerate(grids):
+            begin = self.grids[-1].node_end if self.grids else 0
+            self.grids.append(_grid_of(m, lower, upper, spacing, band, begin))
+        self.num_meshes = layout.num_meshes
+        self.num_nodes = self.grids[-1].node_end
+        self.edge_begin = topo["edge_begin"]
+        self._normal_tol = 1e-9 if runtime.precision() == "f64" else 1e-4   # x spacing
+        id_bits = [max(1, (layout.face_count(m) - 1).bit_length()) for m in range(layout.num_meshes)]
 
         real = runtime.real()
         self._real = real
-        self.vertices = ti.Vector.field(3, real, num_vertices)
-        self.faces = ti.Vector.field(3, ti.i32, self.num_faces)
-        self.face_edges = ti.Vector.field(3, ti.i32, self.num_faces)
-        self.edge_faces = ti.Vector.field(2, ti.i32, topo["edge_faces"].shape[0])
-        self.corner_offsets = ti.field(ti.i32, num_vertices + 1)
-        self.corners = ti.field(ti.i32, 3 * self.num_faces)
-        self.faces.from_numpy(faces.astype(np.int32))
-        self.face_edges.from_numpy(topo["face_edges"].astype(np.int32))
-        self.edge_faces.from_numpy(topo["edge_faces"].astype(np.int32))
-        self.corner_offsets.from_numpy(topo["corner_offsets"].astype(np.int32))
-        self.corners.from_numpy(topo["corners"].astype(np.int32))
+        num_faces, num_edges = layout.num_faces, topo["edge_faces"].shape[0]
+        self.face_edges = ti.Vector.field(3, ti.i32, num_faces)
+        self.edge_faces = ti.Vector.field(2, ti.i32, num_edges)
+        self.corner_offsets = ti.field(ti.i32, layout.num_vertices + 1)
+        self.corners = ti.field(ti.i32, 3 * num_faces)
+        self.edge_offset = ti.field(ti.i32, self.num_meshes + 1)
+        for name in ("face_edges", "edge_faces", "corner_offsets", "corners"):
+            getattr(self, name).from_numpy(topo[name].astype(np.int32))
+        self.edge_offset.from_numpy(self.edge_begin.astype(np.int32))
 
-        self.face_normal = ti.Vector.field(3, real, self.num_faces)
-        self.corner_angle = ti.Vector.field(3, real, self.num_faces)
-        self.edge_normal = ti.Vector.field(3, real, self.edge_faces.shape[0])
-        self.vertex_normal = ti.Vector.field(3, real, num_vertices)
-        self.face_reach = ti.field(real, self.num_faces)    # lateral reach of each face's scatter
-        self._mesh_lower = ti.Vector.field(3, real, ())    # bounding box of the mesh and its volume,
-        self._mesh_upper = ti.Vector.field(3, real, ())    # read back by build(check=True)
+        self.face_normal = ti.Vector.field(3, real, num_faces)
+        self.corner_angle = ti.Vector.field(3, real, num_faces)
+        self.edge_normal = ti.Vector.field(3, real, num_edges)
+        self.vertex_normal = ti.Vector.field(3, real, layout.num_vertices)
+        self.face_reach = ti.field(real, num_faces)      # lateral reach of each face's scatter
+        self._mesh_lower = ti.Vector.field(3, real, ())  # bounding box of the mesh and its volume,
+        self._mesh_upper = ti.Vector.field(3, real, ())  # read back by build(check=True)
         self._volume = ti.field(real, ())
 
-        self.phi = ti.field(real, shape)
-        self.state = ti.field(ti.i32, shape)
-        self.tri = ti.field(ti.i32, shape)
-        self.closest = ti.Vector.field(3, real, shape)
-        self.bary = ti.Vector.field(3, real, shape)
-        self.normal = ti.Vector.field(3, real, shape)
-        self._key = ti.field(ti.i64, shape)
+        # per mesh: where its grid lies and which node rows are its
+        self.grid_lower = ti.Vector.field(3, real, self.num_meshes)
+        self.grid_shape = ti.Vector.field(3, ti.i32, self.num_meshes)
+        self.grid_spacing = ti.field(real, self.num_meshes)
+        self.grid_band = ti.field(real, self.num_meshes)
+        self.key_scale = ti.field(real, self.num_meshes)     # distance quantum^-1 of the scatter keys,
+        self.id_bits = ti.field(ti.i32, self.num_meshes)     # which hold mesh m's own triangle ids
+        self.node_offset = ti.field(ti.i32, self.num_meshes + 1)
+        self.grid_lower.from_numpy(np.stack([g.lower for g in self.grids]).astype(runtime.np_real()))
+        self.grid_shape.from_numpy(np.array([g.shape for g in self.grids], dtype=np.int32))
+        self.grid_spacing.from_numpy(np.array([g.spacing for g in self.grids], dtype=runtime.np_real()))
+        self.grid_band.from_numpy(np.array([g.band for g in self.grids], dtype=runtime.np_real()))
+        scales = [float(2 ** (62 - bits) - 1) / g.band for g, bits in zip(self.grids, id_bits)]
+        self.key_scale.from_numpy(np.array(scales, dtype=runtime.np_real()))
+        self.id_bits.from_numpy(np.array(id_bits, dtype=np.int32))
+        self.node_offset.from_numpy(np.array([g.node_begin for g in self.grids] + [self.num_nodes], dtype=np.int32))
+
+        n = self.num_nodes
+        self.phi = ti.field(real, n)
+        self.state = ti.field(ti.i32, n)
+        self.tri = ti.field(ti.i32, n)
+        self.closest = ti.Vector.field(3, real, n)
+        self.bary = ti.Vector.field(3, real, n)
+        self.normal = ti.Vector.field(3, real, n)
+        self._key = ti.field(ti.i64, n)
 
     @classmethod
-    def around(cls, vertices, faces, spacing: float, band: float,
-               padding: float | None = None) -> "MeshSDFGrid":
-        """A grid around the bounding box of ``vertices`` grown by ``padding`` (default
-        ``band + 2 spacing``), with the vertices uploaded and built."""
-        x = np.asarray(vertices, dtype=np.float64)
+    def around(cls, meshes, spacing: float, band: float, padding: float | None = None) -> "MeshSDF":
+        """Grids around the bounding boxes of ``meshes = [(vertices, faces), ...]`` grown by ``padding``
+        (default ``band + 2 spacing``), one spacing and band for all, vertices uploaded and built."""
+        from taichi_tube.geometry.mesh_layout import MeshLayout
+        meshes = [(np.asarray(v, dtype=np.float64), f) for v, f in meshes]
         pad = float(band) + 2.0 * float(spacing) if padding is None else float(padding)
-        grid = cls(len(x), faces, x.min(axis=0) - pad, x.max(axis=0) + pad, spacing, band)
-        grid.set_vertices(x)
-        grid.build()
-        return grid
+        layout = MeshLayout([(len(v), f) for v, f in meshes])
+        sdf = cls(layout, [(v.min(axis=0) - pad, v.max(axis=0) + pad, spacing, band) for v, _ in meshes])
+        for m, (v, _) in enumerate(meshes):
+            layout.set_vertices(m, v)
+            sdf.build(m)
+        return sdf
 
-    def set_vertices(self, x) -> None:
-        """Upload vertex positions (num_vertices, 3) from numpy; call :meth:`build` next."""
-        x = np.asarray(x, dtype=np.float64)
-        if x.shape != (self.num_vertices, 3) or not np.all(np.isfinite(x)):
-            raise ValueError(f"x: expected {self.num_vertices} finite vertex positions of shape "
-                             f"({self.num_vertices}, 3), got shape {x.shape}")
-        self.vertices.from_numpy(x.astype(runtime.np_real()))
+    def node_fields(self, m: int) -> dict:
+        """Mesh m's node fields as numpy arrays of its grid's shape (a host read: tests, tools, the disk
+        cache); ``tri`` in mesh m's own face numbering (-1 for far nodes)."""
+        g = self.grids[m]
+        rows = slice(g.node_begin, g.node_end)
+        out = {name: getattr(self, name).to_numpy()[rows]
+               for name in ("phi", "state", "tri", "closest", "bary", "normal")}
+        out["tri"] = np.where(out["tri"] >= 0, out["tri"] - self.layout.face_begin[m], -1)
+        return {name: a.reshape(g.shape + a.shape[1:]) for name, a in out.items()}
 
-    def build(self, check: bool = True) -> None:
-        """Recompute pseudo-normals and every node field from :attr:`vertices`.
+    def build(self, m: int, check: bool = True) -> None:
+        """Recompute mesh m's pseudo-normals and node fields from its vertices (other meshes untouched).
 
-        ``check`` (default) reads back the mesh's bounding box and volume to verify that the
-        mesh lies strictly inside the grid and encloses a positive volume, raising ValueError
-        otherwise; ``check=False`` skips that host read for a caller who guarantees both.
+        ``check`` (default) reads back the mesh's bounding box and volume to verify that the mesh lies
+        strictly inside its grid and encloses a positive volume, raising ValueError otherwise;
+        ``check=False`` skips that host read for a caller who guarantees both.
         """
-        self._pseudo_normals()
+        self._pseudo_normals(m)
         if check:
-            self._measure()
+            self._measure(m)
+            g = self.grids[m]
             lo, hi = self._mesh_lower.to_numpy(), self._mesh_upper.to_numpy()
             volume = float(self._volume[None])
-            if np.any(lo <= self.lower) or np.any(hi >= self.upper):
+            if np.any(lo <= g.lower) or np.any(hi >= g.upper):
                 raise ValueError(
-                    f"vertices: the mesh (bounding box {lo} .. {hi}) must lie strictly inside the "
-                    f"grid {self.lower} .. {self.upper}; enlarge lower/upper (by band + spacing or more)")
+                    f"vertices (mesh {m}): the mesh (bounding box {lo} .. {hi}) must lie strictly inside the "
+                    f"grid {g.lower} .. {g.upper}; enlarge lower/upper (by band + spacing or more)")
             if not volume > 0:
-                raise ValueError(f"vertices: the mesh encloses a non-positive volume ({volume:.3g}): its "
-                                 f"faces point inward; reverse the winding (faces[:, ::-1])")
-        self._scatter()
-        self._resolve()
-        self._sweep_far_signs()
+                raise ValueError(f"vertices (mesh {m}): the mesh encloses a non-positive volume ({volume:.3g}): "
+                                 f"its faces point inward; reverse the winding (faces[:, ::-1])")
+        self._scatter(m)
+        self._resolve(m)
+        self._sweep_far_signs(m)
 
-    # ------------------------------------------------------------------ per-build kernels
+    # ------------------------------------------------------------------ per-build kernels (mesh m's ranges)
 
     @ti.func
     def _corners(self, t):
-        f = self.faces[t]
-        return self.vertices[f[0]], self.vertices[f[1]], self.vertices[f[2]]
+        f = self.layout.faces[t]
+        return self.layout.vertices[f[0]], self.layout.vertices[f[1]], self.layout.vertices[f[2]]
 
     @ti.func
-    def _node(self, I):
-        return ti.Vector(self._lower) + self.spacing * ti.cast(I, self._real)
+    def _node(self, m, I):
+        return self.grid_lower[m] + self.grid_spacing[m] * ti.cast(I, self._real)
+
+    @ti.func
+    def _row(self, m, I):
+        """Flat node row of node I = (i, j, k) of mesh m's grid."""
+        shape = self.grid_shape[m]
+        return self.node_offset[m] + (I[0] * shape[1] + I[1]) * shape[2] + I[2]
+
+    @ti.func
+    def node_index(self, m, row):
+        """(i, j, k) of the flat node row ``row`` of mesh m's grid."""
+        shape = self.grid_shape[m]
+        local = row - self.node_offset[m]
+        return ti.Vector([local // (shape[1] * shape[2]), (local // shape[2]) % shape[1], local % shape[2]])
+
+    @ti.func
+    def node_position(self, m, row):
+        return self._node(m, self.node_index(m, row))
 
     @ti.kernel
-    def _pseudo_normals(self):
-        for t in self.faces:
+    def _pseudo_normals(self, m: ti.i32):
+        f0, f1 = self.layout.face_offset[m], self.layout.face_offset[m + 1]
+        for t in range(f0, f1):
             a, b, c = self._corners(t)
             self.face_normal[t] = _safe_normalized((b - a).cross(c - a))
             angle_a, angle_b = _angle(b - a, c - a), _angle(c - b, a - b)
             self.corner_angle[t] = ti.Vector([angle_a, angle_b, ti.math.pi - angle_a - angle_b])
-        for e in self.edge_faces:
+        for e in range(self.edge_offset[m], self.edge_offset[m + 1]):
             f = self.edge_faces[e]
             self.edge_normal[e] = _safe_normalized(self.face_normal[f[0]] + self.face_normal[f[1]])
-        for v in self.vertex_normal:
+        for v in range(self.layout.vertex_offset[m], self.layout.vertex_offset[m + 1]):
             n = ti.Vector([0.0, 0.0, 0.0])
             for s in range(self.corner_offsets[v], self.corner_offsets[v + 1]):
                 corner = self.corners[s]
                 n += self.corner_angle[corner // 3][corner % 3] * self.face_normal[corner // 3]
             self.vertex_normal[v] = _safe_normalized(n)
-        for t in self.faces:
+        band, pad = self.grid_band[m], 1e-3 * self.grid_spacing[m]    # scatter prisms grown against rounding
+        for t in range(f0, f1):
             # x - x* lies within theta_t of +-n_t (the widest angle between n_t and a face sharing
             # a vertex with t; module docstring), so x is within band sin(theta_t) of t beside it
             n = self.face_normal[t]
             cos_min = 1.0 + 0.0 * n[0]
             for k in range(3):
-                v = self.faces[t][k]
+                v = self.layout.faces[t][k]
                 for s in range(self.corner_offsets[v], self.corner_offsets[v + 1]):
                     cos_min = ti.min(cos_min, n.dot(self.face_normal[self.corners[s] // 3]))
-            reach = self.band
+            reach = band
             if cos_min > 0:
                 reach *= ti.sqrt(ti.max(1.0 - cos_min * cos_min, 0.0))
-            self.face_reach[t] = reach + self._clip_pad
+            self.face_reach[t] = reach + pad
 
     @ti.kernel
-    def _measure(self):
+    def _measure(self, m: ti.i32):
         self._mesh_lower[None] = ti.Vector([ti.math.inf, ti.math.inf, ti.math.inf])
         self._mesh_upper[None] = -ti.Vector([ti.math.inf, ti.math.inf, ti.math.inf])
         self._volume[None] = 0.0
-        for t in self.faces:
+        o = self.grid_lower[m]
+        for t in range(self.layout.face_offset[m], self.layout.face_offset[m + 1]):
             a, b, c = self._corners(t)
-            o = ti.Vector(self._lower)
             self._volume[None] += (a - o).dot((b - o).cross(c - o)) / 6.0
             ti.atomic_min(self._mesh_lower[None], ti.min(a, b, c))
             ti.atomic_max(self._mesh_upper[None], ti.max(a, b, c))
 
     @ti.func
-    def _clip_row(self, k0, k1, x0, m, c):
-        """Narrow the node range [k0, k1] (floats) of the z-row through x0 to m . x <= c."""
-        slope = m[2] * self.spacing
-        rhs = c - m.dot(x0)
+    def _clip_row(self, k0, k1, x0, u, c, spacing):
+        """Narrow the node range [k0, k1] (floats) of the z-row through x0 to u . x <= c."""
+        slope = u[2] * spacing
+        rhs = c - u.dot(x0)
         if slope > 0:
             k1 = ti.min(k1, rhs / slope)
         elif slope < 0:
@@ -374,44 +464,46 @@ class MeshSDFGrid:
         return k0, k1
 
     @ti.kernel
-    def _scatter(self):
-        for I in ti.grouped(self._key):
-            self._key[I] = ti.i64(_KEY_EMPTY)
-        for t in self.faces:
+    def _scatter(self, m: ti.i32):
+        for r in range(self.node_offset[m], self.node_offset[m + 1]):
+            self._key[r] = ti.i64(_KEY_EMPTY)
+        origin, spacing, band = self.grid_lower[m], self.grid_spacing[m], self.grid_band[m]
+        top = ti.cast(self.grid_shape[m] - 1, self._real)
+        slab = band + 1e-3 * spacing
+        key_scale, id_bits, first = self.key_scale[m], self.id_bits[m], self.layout.face_offset[m]
+        for t in range(first, self.layout.face_offset[m + 1]):
             a, b, c = self._corners(t)
             n = self.face_normal[t]
             reach = self.face_reach[t]
-            slab = self.band + self._clip_pad
             # the prism |n.(x - a)| <= band, within `reach` of t beside it: its bounding box (the
             # lateral disc of radius reach spans reach sqrt(1 - n_d^2) along axis d) ...
             extent = reach * ti.sqrt(ti.max(1.0 - n * n, 0.0)) + slab * ti.abs(n)
-            origin = ti.Vector(self._lower)
-            top = ti.cast(ti.Vector(self.shape) - 1, self._real)
-            lo = ti.cast(ti.max(ti.ceil((ti.min(a, b, c) - extent - origin) / self.spacing), 0.0), ti.i32)
-            hi = ti.cast(ti.min(ti.floor((ti.max(a, b, c) + extent - origin) / self.spacing), top), ti.i32)
+            lo = ti.cast(ti.max(ti.ceil((ti.min(a, b, c) - extent - origin) / spacing), 0.0), ti.i32)
+            hi = ti.cast(ti.min(ti.floor((ti.max(a, b, c) + extent - origin) / spacing), top), ti.i32)
             # ... and, row by row along z, its faces: the slab and the edges pushed out by reach
-            # (outward edge normals m = edge x n; their corners reach a little further: harmless)
+            # (outward edge normals m_k = edge x n; their corners reach a little further: harmless)
             m0 = _safe_normalized((b - a).cross(n))
             m1 = _safe_normalized((c - b).cross(n))
             m2 = _safe_normalized((a - c).cross(n))
             for i, j in ti.ndrange((lo[0], hi[0] + 1), (lo[1], hi[1] + 1)):
-                x0 = self._node(ti.Vector([i, j, 0]))
+                x0 = self._node(m, ti.Vector([i, j, 0]))
                 k0, k1 = ti.cast(lo[2], self._real), ti.cast(hi[2], self._real)
-                k0, k1 = self._clip_row(k0, k1, x0, n, n.dot(a) + slab)
-                k0, k1 = self._clip_row(k0, k1, x0, -n, slab - n.dot(a))
-                k0, k1 = self._clip_row(k0, k1, x0, m0, m0.dot(a) + reach)
-                k0, k1 = self._clip_row(k0, k1, x0, m1, m1.dot(b) + reach)
-                k0, k1 = self._clip_row(k0, k1, x0, m2, m2.dot(c) + reach)
+                k0, k1 = self._clip_row(k0, k1, x0, n, n.dot(a) + slab, spacing)
+                k0, k1 = self._clip_row(k0, k1, x0, -n, slab - n.dot(a), spacing)
+                k0, k1 = self._clip_row(k0, k1, x0, m0, m0.dot(a) + reach, spacing)
+                k0, k1 = self._clip_row(k0, k1, x0, m1, m1.dot(b) + reach, spacing)
+                k0, k1 = self._clip_row(k0, k1, x0, m2, m2.dot(c) + reach, spacing)
                 k0, k1 = ti.min(k0, top[2] + 1.0), ti.max(k1, -1.0)     # finite before the casts
                 for k in range(ti.cast(ti.ceil(k0), ti.i32), ti.cast(ti.floor(k1), ti.i32) + 1):
-                    x = self._node(ti.Vector([i, j, k]))
+                    x = self._node(m, ti.Vector([i, j, k]))
                     p, _, _ = closest_point_on_triangle(x, a, b, c)
                     d2 = (x - p).norm_sqr()
-                    if d2 <= self.band * self.band:
-                        quantum = ti.cast(ti.sqrt(d2) * self._key_scale, ti.i64)
-                        key = (quantum << self._id_bits) | ti.cast(t, ti.i64)
-                        if key < self._key[i, j, k]:   # skip most atomics
-                            ti.atomic_min(self._key[i, j, k], key)
+                    if d2 <= band * band:
+                        quantum = ti.cast(ti.sqrt(d2) * key_scale, ti.i64)
+                        key = (quantum << id_bits) | ti.cast(t - first, ti.i64)
+                        r = self._row(m, ti.Vector([i, j, k]))
+                        if key < self._key[r]:   # skip most atomics
+                            ti.atomic_min(self._key[r], key)
 
     @ti.func
     def _pseudo_normal(self, t, feature):
@@ -419,12 +511,12 @@ class MeshSDFGrid:
         if feature >= FEATURE_EDGE:
             n = self.edge_normal[self.face_edges[t][feature - FEATURE_EDGE]]
         elif feature >= FEATURE_VERTEX:
-            n = self.vertex_normal[self.faces[t][feature - FEATURE_VERTEX]]
+            n = self.vertex_normal[self.layout.faces[t][feature - FEATURE_VERTEX]]
         return n
 
     @ti.func
-    def _signed(self, x, t):
-        """Exact signed distance from x to triangle t (sign from the closest feature's
+    def _signed(self, m, x, t):
+        """Exact signed distance from x to triangle t of mesh m (sign from the closest feature's
         pseudo-normal), the unit gradient, the closest point and its barycentrics."""
         a, b, c = self._corners(t)
         p, bary, feature = closest_point_on_triangle(x, a, b, c)
@@ -435,57 +527,69 @@ class MeshSDFGrid:
             sign = -1.0
         dist = diff.norm()
         normal = pseudo
-        if dist > self._normal_tol:
+        if dist > self._normal_tol * self.grid_spacing[m]:
             normal = sign * diff / dist
         return sign * dist, normal, p, bary
 
     @ti.kernel
-    def _resolve(self):
-        mask = (ti.i64(1) << self._id_bits) - 1
-        for I in ti.grouped(self._key):
-            key = self._key[I]
-            x = self._node(I)
+    def _resolve(self, m: ti.i32):
+        mask = (ti.i64(1) << self.id_bits[m]) - 1
+        first = self.layout.face_offset[m]
+        far = self.grid_band[m] + self.grid_spacing[m]
+        for r in range(self.node_offset[m], self.node_offset[m + 1]):
+            key = self._key[r]
+            x = self.node_position(m, r)
             if key != ti.i64(_KEY_EMPTY):
-                t = ti.cast(key & mask, ti.i32)
-                phi, normal, p, bary = self._signed(x, t)
-                self.phi[I], self.normal[I], self.closest[I], self.bary[I] = phi, normal, p, bary
-                self.tri[I] = t
-                self.state[I] = BAND
+                t = first + ti.cast(key & mask, ti.i32)
+                phi, normal, p, bary = self._signed(m, x, t)
+                self.phi[r], self.normal[r], self.closest[r], self.bary[r] = phi, normal, p, bary
+                self.tri[r] = t
+                self.state[r] = BAND
             else:   # far: the sweep sets the sign
-                self.phi[I] = self.far
-                self.normal[I] = x * 0.0
-                self.closest[I] = x
-                self.bary[I] = x * 0.0
-                self.tri[I] = -1
-                self.state[I] = FAR_OUTSIDE
+                self.phi[r] = far
+                self.normal[r] = x * 0.0
+                self.closest[r] = x
+                self.bary[r] = x * 0.0
+                self.tri[r] = -1
+                self.state[r] = FAR_OUTSIDE
 
     @ti.kernel
-    def _sweep_far_signs(self):
-        for i, j in ti.ndrange(self.shape[0], self.shape[1]):
+    def _sweep_far_signs(self, m: ti.i32):
+        shape = self.grid_shape[m]
+        far = self.grid_band[m] + self.grid_spacing[m]
+        for line in range(shape[0] * shape[1]):
+            first = self._row(m, ti.Vector([line // shape[1], line % shape[1], 0]))
             outside = 1      # node k = 0 lies on the grid's face, outside the mesh
-            for k in range(self.shape[2]):
-                if self.state[i, j, k] == BAND:
-                    outside = 1 if self.phi[i, j, k] >= 0 else 0
+            for k in range(shape[2]):
+                r = first + k
+                if self.state[r] == BAND:
+                    outside = 1 if self.phi[r] >= 0 else 0
                 elif outside == 0:
-                    self.phi[i, j, k] = -self.far
-                    self.state[i, j, k] = FAR_INSIDE
+                    self.phi[r] = -far
+                    self.state[r] = FAR_INSIDE
 
     # ------------------------------------------------------------------ queries (ti.func)
 
     @ti.func
-    def _cell(self, x):
-        """Cell of x: its lower corner, the fractional position in it, whether x is in the grid."""
-        q = (x - ti.Vector(self._lower)) / self.spacing
+    def far(self, m):
+        """|phi| stored at mesh m's far nodes."""
+        return self.grid_band[m] + self.grid_spacing[m]
+
+    @ti.func
+    def cell(self, m, x):
+        """Cell of x in mesh m's grid: its lower corner, the fractional position in it, whether x is in the grid."""
+        shape = self.grid_shape[m]
+        q = (x - self.grid_lower[m]) / self.grid_spacing[m]
         inside = 1
         for d in ti.static(range(3)):
-            if q[d] < 0 or q[d] > self.shape[d] - 1:
+            if q[d] < 0 or q[d] > shape[d] - 1:
                 inside = 0
-        base = ti.min(ti.max(ti.cast(ti.floor(q), ti.i32), 0), ti.Vector(self.shape) - 2)
+        base = ti.min(ti.max(ti.cast(ti.floor(q), ti.i32), 0), shape - 2)
         return base, q - ti.cast(base, self._real), inside
 
     @ti.func
-    def sample(self, x):
-        """Trilinear interpolation at x: ``(phi, normal, in_band)``.
+    def sample(self, m, x):
+        """Trilinear interpolation in mesh m's grid at x: ``(phi, normal, in_band)``.
 
         ``normal`` is the normalised trilinear blend of the node normals (each the exact unit
         gradient of the mesh SDF at its node), smoother and more accurate near the surface than
@@ -493,8 +597,8 @@ class MeshSDFGrid:
         cell corners are band nodes (then phi interpolates exact distances), else 0.  Points
         outside the grid get ``phi = +far``, a zero normal and ``in_band = 0``.
         """
-        base, frac, inside = self._cell(x)
-        phi = self.far + 0.0 * x[0]
+        base, frac, inside = self.cell(m, x)
+        phi = self.far(m) + 0.0 * x[0]
         normal = x * 0.0
         in_band = 0
         if inside:
@@ -504,12 +608,24 @@ class MeshSDFGrid:
                 w = 1.0 + 0.0 * x[0]
                 for d in ti.static(range(3)):
                     w *= frac[d] if o[d] == 1 else 1.0 - frac[d]
-                phi += w * self.phi[base + o]
-                normal += w * self.normal[base + o]
-                if self.state[base + o] != BAND:
+                r = self._row(m, base + o)
+                phi += w * self.phi[r]
+                normal += w * self.normal[r]
+                if self.state[r] != BAND:
                     in_band = 0
             normal = _safe_normalized(normal)
         return phi, normal, in_band
+
+    @ti.func
+    def nearest_node_feature(self, m, x):
+        """(tri, bary) stored at the node of mesh m's grid nearest x: the closest point of that node
+        (within half a cell diagonal of x's); tri = -1 beyond the band or outside the grid."""
+        base, frac, inside = self.cell(m, x)
+        tri, bary = -1, x * 0.0
+        if inside:
+            r = self._row(m, base + ti.cast(ti.round(frac), ti.i32))
+            tri, bary = self.tri[r], self.bary[r]
+        return tri, bary
 
     @ti.func
     def _distance2(self, x, t):
@@ -518,8 +634,8 @@ class MeshSDFGrid:
         return (x - p).norm_sqr()
 
     @ti.func
-    def closest_feature(self, x):
-        """Exact signed distance at x from the mesh itself: ``(phi, normal, closest, tri, bary)``.
+    def closest_feature(self, m, x):
+        """Exact signed distance at x from mesh m itself: ``(phi, normal, closest, tri, bary)``.
 
         Candidates are the triangles of the band nodes among the 8 corners of x's cell.  From
         the nearest, a descent moves to any triangle sharing a vertex with the current one while
@@ -531,15 +647,15 @@ class MeshSDFGrid:
         gradient of the mesh SDF.  Guaranteed to find candidates for
         ``|phi(x)| <= band - spacing * sqrt(3) / 2`` (a corner then lies in the band); with no
         band corner it returns ``tri = -1``, the nearest node's ``phi`` (``+-far``; ``+far``
-        outside the grid), a zero normal, ``closest = x``, ``bary = 0``.
+        outside the grid), a zero normal, ``closest = x``, ``bary = 0``.  ``tri`` is global.
         """
-        base, frac, inside = self._cell(x)
+        base, frac, inside = self.cell(m, x)
         best, best_d2 = -1, ti.math.inf
-        phi = self.far + 0.0 * x[0]
+        phi = self.far(m) + 0.0 * x[0]
         if inside:
-            phi = self.phi[base + ti.cast(ti.round(frac), ti.i32)]
+            phi = self.phi[self._row(m, base + ti.cast(ti.round(frac), ti.i32))]
             for o in range(8):
-                t = self.tri[base + ti.Vector([o & 1, (o >> 1) & 1, o >> 2])]
+                t = self.tri[self._row(m, base + ti.Vector([o & 1, (o >> 1) & 1, o >> 2]))]
                 if t >= 0 and t != best:
                     d2 = self._distance2(x, t)
                     if d2 < best_d2:
@@ -551,7 +667,7 @@ class MeshSDFGrid:
             steps += 1
             current = best
             for k in range(3):
-                v = self.faces[current][k]
+                v = self.layout.faces[current][k]
                 for s in range(self.corner_offsets[v], self.corner_offsets[v + 1]):
                     t = self.corners[s] // 3
                     if t != current:
@@ -560,5 +676,5 @@ class MeshSDFGrid:
                             best, best_d2, improved = t, d2, True
         normal, closest, bary = x * 0.0, x, x * 0.0
         if best >= 0:
-            phi, normal, closest, bary = self._signed(x, best)
+            phi, normal, closest, bary = self._signed(m, x, best)
         return phi, normal, closest, best, bary

@@ -2,7 +2,8 @@
 
 Each configured solid becomes one or more *entries* (analytic shapes in the solid's body frame);
 a box container becomes its six faces as planes (see :func:`entries_of`); a mesh solid is one entry
-backed by a :class:`~taichi_tube.solids.mesh_solid.MeshSolid` (SDF + curvature grid). Queries
+backed by mesh ``mesh_index[entry]`` of one :class:`~taichi_tube.solids.mesh_set.MeshSet` (SDF + curvature
+grids of all meshes in shared fields, one compiled query). Queries
 transform the point into the body frame, so a rigidly moving solid is never rebuilt, only its pose
 is updated. Forces and torques are accumulated per configured solid (its *owner* index).
 """
@@ -12,9 +13,9 @@ import taichi as ti
 from taichi_tube import runtime
 from taichi_tube.geometry import shapes
 from taichi_tube.solids.animated import PrescribedMotion
-from taichi_tube.solids.mesh_solid import MeshSolid
+from taichi_tube.solids.mesh_set import MeshSet, MeshSpec
 
-KIND_MESH = -1          # an entry answered by a MeshSolid, not by shapes.shape_query
+KIND_MESH = -1          # an entry answered by the MeshSet, not by shapes.shape_query
 
 
 def entries_of(solid_config, support_radius):
@@ -54,27 +55,31 @@ def concave_edges_of(solid_config):
 class SolidSet:
     """Solids as fields; ``advance(t)`` moves the prescribed ones.
 
-    ``evaluate`` is the Tube Maps function (boundary/tube.py: tube_func); mesh solids with
-    ``boundary_values: grid`` use it to cache values at their grid nodes."""
+    ``evaluate`` is the Tube Maps function (boundary/tube.py: tube_func) with gamma's ``factor``; mesh
+    solids with ``boundary_values: grid`` use it to cache values at their grid nodes."""
 
-    def __init__(self, solid_configs, support_radius, evaluate=None, mesh_cache_dir=None):
+    def __init__(self, solid_configs, support_radius, evaluate=None, mesh_cache_dir=None, factor=5.0):
         self.configs = list(solid_configs)
         self.names = [c.name for c in self.configs]
         self.motions = [PrescribedMotion(c.motion) for c in self.configs]
-        entries, owners, edges = [], [], []
-        self.meshes, self.mesh_entry, self.mesh_log = [], [], []
+        entries, owners, edges, mesh_index, mesh_specs = [], [], [], [], []
         for owner, config in enumerate(self.configs):
             first = len(entries)
             if config.shape == "mesh":
-                self.mesh_entry.append(len(entries))
-                self.meshes.append(self._build_mesh(config, support_radius, evaluate, mesh_cache_dir))
+                mesh_index.append(len(mesh_specs))
+                mesh_specs.append(self._mesh_spec(config))
                 entries.append(None)
                 owners.append(owner)
             for entry in entries_of(config, support_radius):
                 entries.append(entry)
                 owners.append(owner)
+                mesh_index.append(-1)
             edges += [(first + i, first + j) for i, j in concave_edges_of(config)]
         self.entries = entries
+        self.meshes = MeshSet(mesh_specs, support_radius, factor, evaluate) if mesh_specs else None
+        self.has_meshes = self.meshes is not None
+        self.mesh_entry = [s for s, m in enumerate(mesh_index) if m >= 0]
+        self.mesh_log = self._prepare_meshes(mesh_cache_dir)
         self.entry_owner = owners
         self.num_entries = len(entries)
         self.num_solids = len(self.configs)
@@ -85,6 +90,7 @@ class SolidSet:
         self.kind = ti.field(ti.i32, count)
         self.params = ti.Vector.field(shapes.PARAM_SIZE, real, count)
         self.owner = ti.field(ti.i32, count)
+        self.mesh_index = ti.field(ti.i32, count)                 # mesh of an entry in self.meshes, -1: none
         self.rotation = ti.Matrix.field(3, 3, real, solids)       # per owner: x_w = R x_b + c
         self.translation = ti.Vector.field(3, real, solids)
         self.linear_velocity = ti.Vector.field(3, real, solids)   # c_dot
@@ -97,22 +103,25 @@ class SolidSet:
             self.params.from_numpy(np.stack([np.zeros(shapes.PARAM_SIZE) if e is None else e.pack()
                                              for e in entries]).astype(dtype))
             self.owner.from_numpy(np.array(owners, dtype=np.int32))
+            self.mesh_index.from_numpy(np.array(mesh_index, dtype=np.int32))
         if self.num_edges:
             self.edge_pairs.from_numpy(np.array(edges, dtype=np.int32))
         self.moving = [m.moving for m in self.motions]
         self.advance(0.0, force=True)
 
-    def _build_mesh(self, config, support_radius, evaluate, cache_dir):
+    @staticmethod
+    def _mesh_spec(config):
         vertices, faces = config.load()
-        mesh = MeshSolid(vertices, faces, support_radius, spacing=config.grid.spacing, margin=config.grid.margin,
-                         container=config.container, smooth_distance=config.smooth_distance,
-                         boundary_values=config.boundary_values, evaluate=evaluate)
+        return MeshSpec(config.name, vertices, faces, spacing=config.grid.spacing, margin=config.grid.margin,
+                        container=config.container, smooth_distance=config.smooth_distance,
+                        boundary_values=config.boundary_values, cache=config.cache)
+
+    def _prepare_meshes(self, cache_dir):
+        if self.meshes is None:
+            return []
         # No deformers yet: every mesh is rigid in its body frame, so its grid is built once.
-        cached = mesh.load_or_refresh(cache_dir) if config.cache else (mesh.refresh() or False)
-        self.mesh_log.append(f"mesh '{config.name}': {len(faces)} triangles, grid {mesh.sdf.shape} at spacing "
-                             f"{mesh.spacing:.4g} m, {'loaded from the disk cache' if cached else 'built'} once "
-                             f"(rigid in its body frame: never rebuilt)")
-        return mesh
+        self.meshes.prepare(cache_dir)
+        return [f"{line} once (rigid in its body frame: never rebuilt)" for line in self.meshes.log]
 
     @property
     def any_moving(self) -> bool:
@@ -120,7 +129,7 @@ class SolidSet:
 
     @property
     def has_grid_values(self) -> bool:
-        return any(m.grid_values for m in self.meshes)
+        return self.has_meshes and self.meshes.has_grid_values
 
     def advance(self, t: float, force: bool = False) -> None:
         """Set the poses and velocities of the moving solids at time t (a few floats each)."""
@@ -144,29 +153,44 @@ class SolidSet:
         c = self.translation[o]
         x_b = R.transpose() @ (x - c)
         phi, n_b, closest_b, H, K, sharp = shapes.shape_query(self.kind[s], self.params[s], x_b)
-        for m in ti.static(range(len(self.meshes))):
-            if s == self.mesh_entry[m]:
-                phi, n_b, closest_b, H, K, sharp = self.meshes[m].query(x_b)
+        surface_velocity = 0.0 * x_b
+        if ti.static(self.has_meshes):
+            m = self.mesh_index[s]
+            if m >= 0:
+                phi, n_b, closest_b, H, K, sharp, tri, bary = self.meshes.query(m, x_b)
+                surface_velocity = self.meshes.surface_velocity(tri, bary)
         closest = R @ closest_b + c
-        velocity = self.linear_velocity[o] + self.angular_velocity[o].cross(closest - c)
+        velocity = self.linear_velocity[o] + self.angular_velocity[o].cross(closest - c) + R @ surface_velocity
         return phi, R @ n_b, closest, H, K, sharp, velocity
 
     @ti.func
     def cached_value(self, s, x):
-        """(found, rho_B, grad rho_B) for a mesh entry with boundary_values: grid, else found = 0."""
-        o = self.owner[s]
-        R = self.rotation[o]
-        x_b = R.transpose() @ (x - self.translation[o])
+        """(found, phi, closest, rho_B, grad rho_B, velocity at closest) of a mesh entry with
+        boundary_values: grid at a world point x inside its value grid, without a closest-triangle
+        search: rho_B and its gradient from the node values, phi and the normal from the grid's trilinear
+        sample (closest = x - phi n); found = 0 (and zeros) for every other entry or point."""
         found = 0
+        phi = 0.0 * x[0]
+        closest = x
         rho = 0.0 * x[0]
         grad = 0.0 * x
-        for m in ti.static(range(len(self.meshes))):
-            if ti.static(self.meshes[m].grid_values):
-                if s == self.mesh_entry[m]:
-                    found = 1
-                    rho, grad_b = self.meshes[m].cached_value(x_b)
+        velocity = 0.0 * x
+        if ti.static(self.has_grid_values):
+            m = self.mesh_index[s]
+            if m >= 0:
+                o = self.owner[s]
+                R = self.rotation[o]
+                c = self.translation[o]
+                x_b = R.transpose() @ (x - c)
+                found, rho, grad_b = self.meshes.cached_value(m, x_b)
+                if found:
+                    phi, n_b = self.meshes.sample(m, x_b)
+                    closest = R @ (x_b - phi * n_b) + c
                     grad = R @ grad_b
-        return found, rho, grad
+                    tri, bary = self.meshes.nearest_node_feature(m, x_b)
+                    velocity = (self.linear_velocity[o] + self.angular_velocity[o].cross(closest - c)
+                                + R @ self.meshes.surface_velocity(tri, bary))
+        return found, phi, closest, rho, grad, velocity
 
     def surface_meshes(self, t: float, extent: float):
         """(name, vertices, faces) of every solid in its pose at time t, for export."""

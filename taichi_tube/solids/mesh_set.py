@@ -1,0 +1,372 @@
+"""All triangle-mesh solids of a scene behind one query: narrow-band SDF grids (geometry/mesh_sdf.py) and
+per-vertex curvature (geometry/curvature.py) over one concatenated layout (geometry/mesh_layout.py), so
+one compiled build and one compiled query serve any number of meshes, and a refresh of mesh m (new
+vertices) rebuilds mesh m alone with the same kernels (:meth:`MeshSet.refresh`).
+
+Per query point (mesh m, in the solid's body frame) it returns what the analytic shapes return,
+(phi, normal, closest, H, K, sharp), with phi > 0 on the fluid side, plus the closest triangle (global
+id) and its barycentrics:
+- the closest point on the mesh (exact point-triangle distance from the grid's candidates),
+- the normal and H, K interpolated at the closest point from the vertex values (barycentric),
+- with ``smooth_distance`` the distance to the smooth surface the mesh approximates rather than
+  to its flat faces. A triangle with vertex normals n_i approximates a surface that rises above
+  it by delta = 1/2 sum_{i<j} b_i b_j (n_i - n_j).(v_i - v_j) at barycentrics b (edge ij seen as
+  a circular arc of normal curvature (n_i - n_j).(v_i - v_j) / |v_i - v_j|^2; delta is exact to
+  second order on a sphere: l^2 / (8 R) at an edge midpoint). So d = (x - closest).n_s - delta.
+  On an icosphere of subdivision 5 this cuts the distance error from 2.8e-4 R (the sagitta of
+  the facets) to 1.2e-5 R.
+Points beyond the band get the grid's far value (+-(band + spacing)) so a particle that leaked
+deep into the solid is still pushed out.  rho_B vanishes beyond ``reach = h (1 + 1/factor)`` (the
+kernel ball then misses the wall's gamma ramp, which reaches h / factor into the fluid); the band
+covers reach + margin + spacing, so the exact search finds the closest triangle wherever rho_B != 0.
+
+``boundary_values: grid`` (the paper's large-scene mode) also caches the Tube Map value and its
+gradient at the grid nodes on each refresh, and particles read them by cubic Hermite interpolation
+(values and gradients at the 8 cell corners): rho_B falls by about 1 over h/2, too steep for
+trilinear (errs by ~0.2 on cells of h/2) or Catmull-Rom (~6e-2) interpolation of values alone.
+Such a particle needs no exact closest-triangle search: :meth:`MeshSet.sample` gives its phi and
+normal from the grid (trilinear), :meth:`MeshSet.cached_value` its rho_B and gradient.
+
+Static grids can be kept on disk per mesh (:meth:`MeshSet.load_or_refresh`): the geometry (SDF nodes,
+pseudo-normals, curvature) keyed by the mesh, its grid and the precision; grid values are recomputed
+from it on load (milliseconds), so they always match the boundary's Tube Maps function.
+"""
+import hashlib
+import pathlib
+from dataclasses import dataclass
+
+import numpy as np
+import taichi as ti
+
+from taichi_tube import runtime
+from taichi_tube.geometry.curvature import MeshCurvature
+from taichi_tube.geometry.mesh_layout import MeshLayout, write_rows
+from taichi_tube.geometry.mesh_sdf import MeshSDF
+
+CACHE_VERSION = 2
+BOUNDARY_VALUES = ("per_particle", "grid")
+
+
+@dataclass
+class MeshSpec:
+    """One mesh solid: body-frame ``vertices`` (V, 3) and ``faces`` (F, 3) (closed, outward-wound);
+    grid ``spacing`` (None: 0.5 h) and ``margin`` beyond the reach of rho_B (None: one spacing);
+    ``container``: fluid inside; ``smooth_distance``: distance to the smooth surface the mesh
+    approximates; ``boundary_values``: per_particle or grid; ``cache``: keep the static grid on disk."""
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    spacing: float | None = None
+    margin: float | None = None
+    container: bool = False
+    smooth_distance: bool = True
+    boundary_values: str = "per_particle"
+    cache: bool = True
+
+
+@ti.func
+def _product(phi, skip_a: ti.template(), skip_b: ti.template()):
+    """The product of phi over the axes other than skip_a and skip_b."""
+    out = 1.0 + 0.0 * phi[0]
+    for e in ti.static(range(3)):
+        if ti.static(e != skip_a and e != skip_b):
+            out *= phi[e]
+    return out
+
+
+@ti.func
+def _hermite(t, corner: ti.template()):
+    """Cubic Hermite bases for the cell corner `corner` (0/1 per axis) at fractions t:
+    (phi, dphi/dt, psi, dpsi/dt) per axis, phi weighting the corner value, psi its slope."""
+    phi = t * 0.0
+    dphi = t * 0.0
+    psi = t * 0.0
+    dpsi = t * 0.0
+    for d in ti.static(range(3)):
+        u = t[d]
+        if ti.static(corner[d] == 0):
+            phi[d] = 2.0 * u * u * u - 3.0 * u * u + 1.0
+            dphi[d] = 6.0 * u * u - 6.0 * u
+            psi[d] = u * u * u - 2.0 * u * u + u
+            dpsi[d] = 3.0 * u * u - 4.0 * u + 1.0
+        else:
+            phi[d] = -2.0 * u * u * u + 3.0 * u * u
+            dphi[d] = -6.0 * u * u + 6.0 * u
+            psi[d] = u * u * u - u * u
+            dpsi[d] = 3.0 * u * u - 2.0 * u
+    return phi, dphi, psi, dpsi
+
+
+def default_cache_dir() -> pathlib.Path:
+    return pathlib.Path.home() / ".cache" / "taichi_tube" / "mesh_grids"
+
+
+@ti.data_oriented
+class MeshSet:
+    """The mesh solids ``specs`` (list of :class:`MeshSpec`) in shared fields; mesh m is ``specs[m]``.
+
+    ``support_radius`` h and ``factor`` (gamma(s) = 1 - factor s / h) give ``reach = h (1 + 1/factor)``;
+    ``evaluate`` is the Tube Maps function (boundary/tube.py: tube_func), needed by meshes with
+    ``boundary_values: grid``.  Every mesh is built by the caller: :meth:`refresh` or
+    :meth:`load_or_refresh` (m), or :meth:`prepare` for all.
+    """
+
+    def __init__(self, specs, support_radius, factor=5.0, evaluate=None):
+        self.specs = list(specs)
+        if not self.specs:
+            raise ValueError("specs: expected at least one MeshSpec")
+        h, factor = float(support_radius), float(factor)
+        if not (h > 0 and factor > 0):
+            raise ValueError(f"support_radius, factor: must be positive (got {support_radius!r}, {factor!r})")
+        for s in self.specs:
+            if s.boundary_values not in BOUNDARY_VALUES:
+                raise ValueError(f"mesh '{s.name}': boundary_values {s.boundary_values!r} is not per_particle or grid")
+        self.h, self.factor = h, factor
+        self.reach = h * (1.0 + 1.0 / factor)
+        self.num_meshes = len(self.specs)
+        self.names = [s.name for s in self.specs]
+        self.grid_values = [s.boundary_values == "grid" for s in self.specs]
+        if self.has_grid_values and evaluate is None:
+            raise ValueError(f"evaluate: boundary_values 'grid' (mesh '{self.names[self.grid_values.index(True)]}') "
+                             f"needs the Tube Maps function to cache values")
+        self.evaluate = evaluate
+        self.spacings = [0.5 * h if s.spacing is None else float(s.spacing) for s in self.specs]
+        margins = [sp if s.margin is None else float(s.margin) for s, sp in zip(self.specs, self.spacings)]
+        # closest_feature finds the closest triangle within band - spacing sqrt(3)/2 > reach + margin
+        self.bands = [self.reach + mg + sp for mg, sp in zip(margins, self.spacings)]
+        self._vertices_np = [np.asarray(s.vertices, dtype=np.float64) for s in self.specs]
+        grids = []
+        for v, sp, band in zip(self._vertices_np, self.spacings, self.bands):
+            pad = band + 2.0 * sp
+            grids.append((v.min(axis=0) - pad, v.max(axis=0) + pad, sp, band))
+        try:
+            self.layout = MeshLayout([(len(v), s.faces) for v, s in zip(self._vertices_np, self.specs)])
+            self.sdf = MeshSDF(self.layout, grids)
+            self.curvature = MeshCurvature(self.layout, containers=[s.container for s in self.specs])
+        except ValueError as e:
+            raise ValueError(f"{e} (meshes: {', '.join(f'{m} = {n!r}' for m, n in enumerate(self.names))})") from None
+
+        real = runtime.real()
+        m_count = self.num_meshes
+        self.sign = ti.field(real, m_count)                  # -1 for containers: fluid inside the mesh
+        self.smooth = ti.field(ti.i32, m_count)              # a run-time switch: tools compare both on one grid
+        self.has_values = ti.field(ti.i32, m_count)
+        self.value_offset = ti.field(ti.i32, m_count + 1)    # rows of node_rho / node_grad per mesh
+        self.sign.from_numpy(np.array([-1.0 if s.container else 1.0 for s in self.specs], dtype=runtime.np_real()))
+        self.smooth.from_numpy(np.array([int(s.smooth_distance) for s in self.specs], dtype=np.int32))
+        self.has_values.from_numpy(np.array(self.grid_values, dtype=np.int32))
+        counts = [g.num_nodes if gv else 0 for g, gv in zip(self.sdf.grids, self.grid_values)]
+        self.value_begin = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        self.value_offset.from_numpy(self.value_begin.astype(np.int32))
+        self.node_rho = ti.field(real, max(int(self.value_begin[-1]), 1))
+        self.node_grad = ti.Vector.field(3, real, max(int(self.value_begin[-1]), 1))
+        self.vertex_velocity = ti.Vector.field(3, real, self.layout.num_vertices)   # body frame
+        for m, v in enumerate(self._vertices_np):
+            self.set_vertices(m, v)
+        self.refreshes = [0] * m_count
+        self.log = [f"mesh '{n}': not built yet" for n in self.names]
+
+    @property
+    def has_grid_values(self) -> bool:
+        return any(self.grid_values)
+
+    # ------------------------------------------------------------------ per frame (one mesh)
+    def set_vertices(self, m: int, vertices) -> None:
+        """New vertex positions of mesh m (body frame), e.g. the next frame of a deforming mesh; refresh(m) next."""
+        self.layout.set_vertices(m, vertices)
+        self._vertices_np[m] = np.asarray(vertices, dtype=np.float64)
+
+    def set_vertex_velocities(self, m: int, velocities) -> None:
+        """Velocities (V, 3) of mesh m's vertices in its body frame (zero unless set)."""
+        v = np.asarray(velocities, dtype=np.float64)
+        n = self.layout.vertex_count(m)
+        if v.shape != (n, 3) or not np.all(np.isfinite(v)):
+            raise ValueError(f"velocities (mesh '{self.names[m]}'): expected {n} finite vectors of shape ({n}, 3), "
+                             f"got shape {v.shape}")
+        write_rows(self.vertex_velocity, int(self.layout.vertex_begin[m]), v.astype(runtime.np_real()))
+
+    def refresh(self, m: int, check: bool = True) -> None:
+        """Rebuild mesh m's SDF grid and curvature (and node values) from its current vertices."""
+        self.sdf.build(m, check=check)
+        self.curvature.compute(m)
+        if self.grid_values[m]:
+            self._fill_node_values(m)
+        self.refreshes[m] += 1
+        self._log(m, "built")
+
+    def prepare(self, cache_dir=None) -> None:
+        """Build every mesh once: from the disk cache where its spec allows (``cache``), else refresh."""
+        for m, spec in enumerate(self.specs):
+            if spec.cache:
+                self.load_or_refresh(m, cache_dir)
+            else:
+                self.refresh(m)
+
+    def _log(self, m, how):
+        g = self.sdf.grids[m]
+        self.log[m] = (f"mesh '{self.names[m]}': {self.layout.face_count(m)} triangles, grid {g.shape} at spacing "
+                       f"{g.spacing:.4g} m, {how}")
+
+    # ------------------------------------------------------------------ disk cache (static meshes)
+    def cache_key(self, m: int, extra="") -> str:
+        digest = hashlib.sha256()
+        for array in (self._vertices_np[m], self.layout.faces_np[m]):
+            digest.update(np.ascontiguousarray(array).tobytes())
+        spec = self.specs[m]
+        digest.update(repr((CACHE_VERSION, self.spacings[m], self.bands[m], bool(spec.container),
+                            runtime.precision(), extra)).encode())
+        return digest.hexdigest()[:24]
+
+    def _cached_rows(self, m: int):
+        """name -> (field, first row, row count) of what a refresh of mesh m computes, queries read and
+        the disk cache keeps."""
+        sdf, curv, lay = self.sdf, self.curvature, self.layout
+        g = sdf.grids[m]
+        faces = (int(lay.face_begin[m]), lay.face_count(m))
+        vertices = (int(lay.vertex_begin[m]), lay.vertex_count(m))
+        edges = (int(sdf.edge_begin[m]), int(sdf.edge_begin[m + 1] - sdf.edge_begin[m]))
+        rows = {name: (getattr(sdf, name), g.node_begin, g.num_nodes)
+                for name in ("phi", "state", "tri", "closest", "bary", "normal")}
+        rows.update(face_normal=(sdf.face_normal, *faces), vertex_normal=(sdf.vertex_normal, *vertices),
+                    edge_normal=(sdf.edge_normal, *edges), H=(curv.H, *vertices), K=(curv.K, *vertices),
+                    curv_normal=(curv.normal, *vertices))
+        return rows
+
+    def load_or_refresh(self, m: int, cache_dir=None, extra="") -> bool:
+        """Load mesh m's grid from a previous refresh of the same mesh and grid on disk, or refresh and
+        save it. Returns True when the grid came from the cache."""
+        path = pathlib.Path(cache_dir or default_cache_dir()) / f"{self.cache_key(m, extra)}.npz"
+        face_base = int(self.layout.face_begin[m])
+        rows = self._cached_rows(m)
+        if path.is_file():
+            try:
+                with np.load(path) as data:
+                    arrays = {name: data[name] for name in rows}
+                if all(len(arrays[name]) == count for name, (_, _, count) in rows.items()):
+                    arrays["tri"] = np.where(arrays["tri"] >= 0, arrays["tri"] + face_base, -1).astype(np.int32)
+                    for name, (field, first, _) in rows.items():
+                        write_rows(field, first, arrays[name])
+                    if self.grid_values[m]:
+                        self._fill_node_values(m)
+                    self._log(m, "loaded from the disk cache")
+                    return True
+            except (OSError, KeyError, ValueError):
+                pass                                    # unreadable or stale: rebuild and overwrite
+        self.refresh(m)
+        arrays = {name: field.to_numpy()[first:first + count] for name, (field, first, count) in rows.items()}
+        arrays["tri"] = np.where(arrays["tri"] >= 0, arrays["tri"] - face_base, -1)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp")
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+        tmp.replace(path)
+        return False
+
+    # ------------------------------------------------------------------ queries (body frame of mesh m)
+    @ti.func
+    def _smooth_offset(self, tri, bary):
+        """delta: height of the smooth surface above the flat triangle at barycentrics bary."""
+        f = self.layout.faces[tri]
+        delta = 0.0 * bary[0]
+        for i, j in ti.static(((0, 1), (1, 2), (0, 2))):
+            vi, vj = self.layout.vertices[f[i]], self.layout.vertices[f[j]]
+            ni, nj = self.curvature.normal[f[i]], self.curvature.normal[f[j]]
+            delta += 0.5 * bary[i] * bary[j] * (ni - nj).dot(vi - vj)
+        return delta
+
+    @ti.func
+    def query(self, m, x):
+        """(phi, normal, closest, H, K, sharp, tri, bary) of mesh m at body-frame point x, phi > 0 on
+        the fluid side; tri is the global id of the closest point's triangle (-1 beyond the band).
+
+        Points whose interpolated distance is beyond the reach of rho_B (plus two cells) get the
+        interpolated value and skip the exact closest-triangle search."""
+        phi, normal, in_band = self.sdf.sample(m, x)
+        closest = x
+        tri = -1
+        bary = 0.0 * x
+        if ti.abs(phi) <= self.reach + 2.0 * self.sdf.grid_spacing[m]:
+            phi, normal, closest, tri, bary = self.sdf.closest_feature(m, x)
+        H = 0.0 * phi
+        K = 0.0 * phi
+        sign = self.sign[m]
+        phi = sign * phi
+        normal = sign * normal
+        if tri >= 0:
+            H, K, smooth_normal = self.curvature.interpolate(tri, bary)
+            if self.smooth[m]:
+                # the curvature normal already points into the fluid; so does delta's sign
+                phi = (x - closest).dot(smooth_normal) - self._smooth_offset(tri, bary)
+                normal = smooth_normal
+        return phi, normal, closest, H, K, 0, tri, bary
+
+    @ti.func
+    def surface_velocity(self, tri, bary):
+        """Body-frame velocity of the surface point with barycentrics bary in (global) triangle tri:
+        the vertex velocities interpolated; zero for tri < 0."""
+        v = 0.0 * bary
+        if tri >= 0:
+            f = self.layout.faces[tri]
+            for k in ti.static(range(3)):
+                v += bary[k] * self.vertex_velocity[f[k]]
+        return v
+
+    @ti.func
+    def sample(self, m, x):
+        """(phi, normal) of mesh m at body-frame x by trilinear interpolation of its grid (no search;
+        the flat mesh's distance, O(spacing^2) accurate), phi > 0 on the fluid side."""
+        phi, normal, _ = self.sdf.sample(m, x)
+        sign = self.sign[m]
+        return sign * phi, sign * normal
+
+    @ti.func
+    def nearest_node_feature(self, m, x):
+        """(tri, bary) of the closest point of the grid node nearest x (for surface_velocity without a search)."""
+        return self.sdf.nearest_node_feature(m, x)
+
+    @ti.kernel
+    def _fill_node_values(self, m: ti.i32):
+        first, rows = self.sdf.node_offset[m], self.value_offset[m]
+        for r in range(first, self.sdf.node_offset[m + 1]):
+            x = self.sdf.node_position(m, r)
+            phi, normal, closest, H, K, sharp, tri, bary = self.query(m, x)
+            value, grad = 0.0 * phi, 0.0 * x
+            if phi < self.reach:        # far nodes inside the solid too: the full value, no gradient
+                if sharp:
+                    H, K = 0.0 * H, 0.0 * K
+                value, slope = self.evaluate(phi, H, K, self.h)
+                grad = slope * normal
+            self.node_rho[rows + r - first] = value
+            self.node_grad[rows + r - first] = grad
+
+    @ti.func
+    def cached_value(self, m, x):
+        """(found, rho_B, grad rho_B) of a grid-mode mesh m at body-frame x from the node values and
+        gradients by tensor cubic Hermite interpolation over the cell's 8 corners (cross derivatives
+        taken as zero); the gradient is the derivative of that interpolant, so force and density agree.
+        found = 0 (and zeros) for a per-particle mesh or outside the grid."""
+        found = 0
+        rho = 0.0 * x[0]
+        grad = x * 0.0
+        if self.has_values[m]:
+            base, frac, inside = self.sdf.cell(m, x)
+            if inside:
+                found = 1
+                spacing = self.sdf.grid_spacing[m]
+                shift = self.value_offset[m] - self.sdf.node_offset[m]
+                for o in ti.static(ti.grouped(ti.ndrange(2, 2, 2))):
+                    row = self.sdf._row(m, base + o) + shift
+                    value, slope = self.node_rho[row], self.node_grad[row] * spacing   # slope per cell
+                    phi, dphi, psi, dpsi = _hermite(frac, o)
+                    rho += value * phi[0] * phi[1] * phi[2]
+                    for g in ti.static(range(3)):
+                        grad[g] += value * dphi[g] * _product(phi, g, g)
+                    for d in ti.static(range(3)):
+                        rho += slope[d] * psi[d] * _product(phi, d, d)
+                        for g in ti.static(range(3)):
+                            if ti.static(g == d):
+                                grad[g] += slope[d] * dpsi[d] * _product(phi, d, d)
+                            else:
+                                grad[g] += slope[d] * psi[d] * dphi[g] * _product(phi, d, g)
+                grad /= spacing
+        return found, rho, grad
