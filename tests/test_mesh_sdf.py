@@ -73,7 +73,7 @@ def _closest_feature(sdf: ti.template(), m: ti.i32, x: ti.types.ndarray(), phi: 
                      normal: ti.types.ndarray(), closest: ti.types.ndarray(), tri: ti.types.ndarray(),
                      bary: ti.types.ndarray()):
     for i in range(x.shape[0]):
-        f, n, c, t, b = sdf.closest_feature(m, ti.Vector([x[i, 0], x[i, 1], x[i, 2]]))
+        f, n, c, t, b, _ = sdf.closest_feature(m, ti.Vector([x[i, 0], x[i, 1], x[i, 2]]))
         phi[i] = f
         tri[i] = t
         for d in ti.static(range(3)):

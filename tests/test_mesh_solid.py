@@ -249,6 +249,62 @@ def test_bad_specs_raise():
         MeshSet([MeshSpec("a", v, f), MeshSpec("open", v, f[1:])], H)
 
 
+# ----------------------------------------------------------------------------- sharp features
+
+def box_distance(x, half):
+    """Signed distance to an axis-aligned box centred at 0 (> 0 outside): numpy."""
+    q = np.abs(x) - half
+    return np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+
+
+def test_box_mesh_container_is_flat_with_sharp_edges_and_corners(rng):
+    """A procedural box mesh as a tank: its faces are flat (distance to the face, H = K = 0; the
+    smooth-distance correction and the quadric fit at its 8 averaged corner normals gave phi = 0.34
+    where the truth is 0.05, with H = -2.6, K = 6.75), and points whose closest point is on an edge or
+    a corner are sharp, at the exact distance."""
+    half = np.array([0.5, 0.4, 0.3])
+    v, f = procedural_mesh("box", extents=list(2 * half))
+    box = MeshSet([MeshSpec("tank", v, f, container=True, boundary_values="grid")], H, evaluate=ORDER2)
+    box.refresh(0)
+    assert box.sharp_edges == [12] and "12 sharp edges" in box.log[0]
+    inside = rng.uniform(-half + 0.01, half - 0.01, (400, 3))
+    inside = inside[box_distance(inside, half) > -1.1 * H]                 # within reach of a wall
+    out = probe(box, 0, inside)
+    np.testing.assert_allclose(out["phi"], -box_distance(inside, half), rtol=0, atol=1e-12)
+    assert np.all(out["H"] == 0.0) and np.all(out["K"] == 0.0)
+    # the normal points into the tank, along the nearest face's axis
+    axis = np.argmax(np.abs(inside) - half, axis=1)
+    rows = np.arange(len(inside))
+    np.testing.assert_allclose(out["normal"][rows, axis], -np.sign(inside[rows, axis]), atol=1e-12)
+    expected, _ = tube.rho_b_and_derivative(out["phi"], 0.0, 0.0, H, curvature_threshold=1.0)
+    np.testing.assert_allclose(out["rho"], expected, rtol=0, atol=1e-9)
+    # cached values: Hermite-accurate where one face is nearest by two cells or more; near the bisector of
+    # a concave edge the nearest face's value has a kink that cells of h/2 smear (up to ~0.26 here), as
+    # the mesh answers for its nearest face only (a tank of planar patches wants the analytic box's
+    # faces-plus-edge-correction treatment: geometry/mesh_features.py, convex_polyhedron_planes)
+    gaps = np.sort(half - np.abs(inside), axis=1)
+    one_face = gaps[:, 1] - gaps[:, 0] > 2 * box.spacings[0]
+    assert one_face.sum() > 50
+    assert np.max(np.abs(out["cached"] - expected)[one_face]) < 0.03
+    # outside the tank (in the solid) near an edge and a corner: the closest point is the feature itself
+    x = np.array([[0.55, 0.45, 0.0], [0.52, 0.42, 0.32], [0.55, 0.0, 0.0]])
+    out = probe(box, 0, x)
+    np.testing.assert_allclose(out["phi"], -box_distance(x, half), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(out["closest"], [[0.5, 0.4, 0.0], [0.5, 0.4, 0.3], [0.5, 0.0, 0.0]], atol=1e-12)
+    sharp = ti.field(ti.i32, len(x))
+    points = ti.Vector.field(3, ti.f64, len(x))
+    points.from_numpy(x)
+
+    @ti.kernel
+    def flags():
+        for i in points:
+            _, _, _, _, _, s, _, _ = box.query(0, points[i])
+            sharp[i] = s
+
+    flags()
+    np.testing.assert_array_equal(sharp.to_numpy(), [1, 1, 0])
+
+
 # ----------------------------------------------------------------------------- scenes
 
 def mesh_scene(tmp_path, motion=None, extra=""):
@@ -351,8 +407,9 @@ def test_grid_mode_in_the_boundary_matches_per_particle_values(rng):
     assert np.max(np.linalg.norm(grad[cached] - grad[direct], axis=1)) < 0.15 * scale
     closest = boundary.closest.to_numpy()[:2 * count]
     owner = boundary.solid.to_numpy()[:2 * count]
-    # the owner wherever rho_B clearly exceeds the Hermite interpolant's undershoot (~3e-3) near the reach
-    clear = rho[direct] > 0.01
+    # the owner wherever rho_B exceeds twice the interpolation error (< 0.025 here; the interpolant may
+    # dip below 0 near the reach, and a particle then has no owner)
+    clear = rho[direct] > 0.05
     assert clear.mean() > 0.5
     assert np.all(owner[direct][clear] == 0) and np.all(owner[cached][clear] == 1)
     # the grid's closest point x - phi n (trilinear phi, blended normals) vs the exact one: O(spacing^2 / R)

@@ -45,7 +45,7 @@ def main() -> None:
     @ti.kernel
     def query(sdf: ti.template(), m: ti.i32, x: ti.template(), out: ti.template()):
         for i in x:
-            phi, _, _, _, _ = sdf.closest_feature(m, x[i])
+            phi, _, _, _, _, _ = sdf.closest_feature(m, x[i])
             out[i] = phi
 
     def timed(label, fn):

@@ -517,7 +517,8 @@ class MeshSDF:
     @ti.func
     def _signed(self, m, x, t):
         """Exact signed distance from x to triangle t of mesh m (sign from the closest feature's
-        pseudo-normal), the unit gradient, the closest point and its barycentrics."""
+        pseudo-normal), the unit gradient, the closest point, its barycentrics and its feature of t
+        (``FEATURE_FACE``, ``FEATURE_VERTEX + k`` or ``FEATURE_EDGE + k``)."""
         a, b, c = self._corners(t)
         p, bary, feature = closest_point_on_triangle(x, a, b, c)
         pseudo = self._pseudo_normal(t, feature)
@@ -529,7 +530,7 @@ class MeshSDF:
         normal = pseudo
         if dist > self._normal_tol * self.grid_spacing[m]:
             normal = sign * diff / dist
-        return sign * dist, normal, p, bary
+        return sign * dist, normal, p, bary, feature
 
     @ti.kernel
     def _resolve(self, m: ti.i32):
@@ -541,7 +542,7 @@ class MeshSDF:
             x = self.node_position(m, r)
             if key != ti.i64(_KEY_EMPTY):
                 t = first + ti.cast(key & mask, ti.i32)
-                phi, normal, p, bary = self._signed(m, x, t)
+                phi, normal, p, bary, _ = self._signed(m, x, t)
                 self.phi[r], self.normal[r], self.closest[r], self.bary[r] = phi, normal, p, bary
                 self.tri[r] = t
                 self.state[r] = BAND
@@ -635,7 +636,7 @@ class MeshSDF:
 
     @ti.func
     def closest_feature(self, m, x):
-        """Exact signed distance at x from mesh m itself: ``(phi, normal, closest, tri, bary)``.
+        """Exact signed distance at x from mesh m itself: ``(phi, normal, closest, tri, bary, feature)``.
 
         Candidates are the triangles of the band nodes among the 8 corners of x's cell.  From
         the nearest, a descent moves to any triangle sharing a vertex with the current one while
@@ -647,7 +648,8 @@ class MeshSDF:
         gradient of the mesh SDF.  Guaranteed to find candidates for
         ``|phi(x)| <= band - spacing * sqrt(3) / 2`` (a corner then lies in the band); with no
         band corner it returns ``tri = -1``, the nearest node's ``phi`` (``+-far``; ``+far``
-        outside the grid), a zero normal, ``closest = x``, ``bary = 0``.  ``tri`` is global.
+        outside the grid), a zero normal, ``closest = x``, ``bary = 0``, ``feature = -1``.  ``tri`` is
+        global; ``feature`` is the closest point's face, edge or vertex of it (see :meth:`_signed`).
         """
         base, frac, inside = self.cell(m, x)
         best, best_d2 = -1, ti.math.inf
@@ -674,7 +676,7 @@ class MeshSDF:
                         d2 = self._distance2(x, t)
                         if d2 < best_d2:
                             best, best_d2, improved = t, d2, True
-        normal, closest, bary = x * 0.0, x, x * 0.0
+        normal, closest, bary, feature = x * 0.0, x, x * 0.0, -1
         if best >= 0:
-            phi, normal, closest, bary = self._signed(m, x, best)
-        return phi, normal, closest, best, bary
+            phi, normal, closest, bary, feature = self._signed(m, x, best)
+        return phi, normal, closest, best, bary, feature

@@ -15,6 +15,11 @@ id) and its barycentrics:
   second order on a sphere: l^2 / (8 R) at an edge midpoint). So d = (x - closest).n_s - delta.
   On an icosphere of subdivision 5 this cuts the distance error from 2.8e-4 R (the sagitta of
   the facets) to 1.2e-5 R.
+Sharp features (geometry/mesh_features.py: edges whose faces turn by more than ``sharp_angle_deg``,
+vertices on them) have no curvature: a point whose closest point lies on a sharp edge or vertex gets
+``sharp = 1`` and the exact distance to the flat mesh, and so does, with ``sharp = 0``, every point whose
+closest triangle touches a sharp vertex (the flat face: its distance, the mesh SDF's gradient, H = K = 0;
+no smooth-distance correction, which would bend a box's faces by its corners' averaged normals).
 Points beyond the band get the grid's far value (+-(band + spacing)) so a particle that leaked
 deep into the solid is still pushed out.  rho_B vanishes beyond ``reach = h (1 + 1/factor)`` (the
 kernel ball then misses the wall's gamma ramp, which reaches h / factor into the fluid); the band
@@ -40,8 +45,9 @@ import taichi as ti
 
 from taichi_tube import runtime
 from taichi_tube.geometry.curvature import MeshCurvature
+from taichi_tube.geometry.mesh_features import DEFAULT_SHARP_ANGLE_DEG, sharp_features
 from taichi_tube.geometry.mesh_layout import MeshLayout, write_rows
-from taichi_tube.geometry.mesh_sdf import MeshSDF
+from taichi_tube.geometry.mesh_sdf import FEATURE_EDGE, FEATURE_VERTEX, MeshSDF
 
 CACHE_VERSION = 2
 BOUNDARY_VALUES = ("per_particle", "grid")
@@ -52,7 +58,8 @@ class MeshSpec:
     """One mesh solid: body-frame ``vertices`` (V, 3) and ``faces`` (F, 3) (closed, outward-wound);
     grid ``spacing`` (None: 0.5 h) and ``margin`` beyond the reach of rho_B (None: one spacing);
     ``container``: fluid inside; ``smooth_distance``: distance to the smooth surface the mesh
-    approximates; ``boundary_values``: per_particle or grid; ``cache``: keep the static grid on disk."""
+    approximates; ``boundary_values``: per_particle or grid; ``cache``: keep the static grid on disk;
+    ``sharp_angle_deg``: edges whose faces turn by more are sharp (found once, at these vertices)."""
     name: str
     vertices: np.ndarray
     faces: np.ndarray
@@ -62,6 +69,7 @@ class MeshSpec:
     smooth_distance: bool = True
     boundary_values: str = "per_particle"
     cache: bool = True
+    sharp_angle_deg: float = DEFAULT_SHARP_ANGLE_DEG
 
 
 @ti.func
@@ -143,8 +151,10 @@ class MeshSet:
             self.layout = MeshLayout([(len(v), s.faces) for v, s in zip(self._vertices_np, self.specs)])
             self.sdf = MeshSDF(self.layout, grids)
             self.curvature = MeshCurvature(self.layout, containers=[s.container for s in self.specs])
+            features = [sharp_features(v, s.faces, s.sharp_angle_deg) for v, s in zip(self._vertices_np, self.specs)]
         except ValueError as e:
             raise ValueError(f"{e} (meshes: {', '.join(f'{m} = {n!r}' for m, n in enumerate(self.names))})") from None
+        self.sharp_edges = [int(f.edge_sharp.sum()) for f in features]
 
         real = runtime.real()
         m_count = self.num_meshes
@@ -161,6 +171,12 @@ class MeshSet:
         self.node_rho = ti.field(real, max(int(self.value_begin[-1]), 1))
         self.node_grad = ti.Vector.field(3, real, max(int(self.value_begin[-1]), 1))
         self.vertex_velocity = ti.Vector.field(3, real, self.layout.num_vertices)   # body frame
+        self.edge_sharp = ti.field(ti.i32, self.sdf.edge_faces.shape[0])     # per global edge (mesh_topology's)
+        self.vertex_sharp = ti.field(ti.i32, self.layout.num_vertices)       # on a sharp edge
+        self.face_flat = ti.field(ti.i32, self.layout.num_faces)             # touches a sharp vertex
+        for field, name in ((self.edge_sharp, "edge_sharp"), (self.vertex_sharp, "vertex_sharp"),
+                            (self.face_flat, "face_touches_sharp")):
+            field.from_numpy(np.concatenate([getattr(f, name) for f in features]).astype(np.int32))
         for m, v in enumerate(self._vertices_np):
             self.set_vertices(m, v)
         self.refreshes = [0] * m_count
@@ -204,8 +220,10 @@ class MeshSet:
 
     def _log(self, m, how):
         g = self.sdf.grids[m]
-        self.log[m] = (f"mesh '{self.names[m]}': {self.layout.face_count(m)} triangles, grid {g.shape} at spacing "
-                       f"{g.spacing:.4g} m, {how}")
+        sharp = (f", {self.sharp_edges[m]} sharp edges (> {self.specs[m].sharp_angle_deg:g} deg: flat there)"
+                 if self.sharp_edges[m] else "")
+        self.log[m] = (f"mesh '{self.names[m]}': {self.layout.face_count(m)} triangles{sharp}, grid {g.shape} at "
+                       f"spacing {g.spacing:.4g} m, {how}")
 
     # ------------------------------------------------------------------ disk cache (static meshes)
     def cache_key(self, m: int, extra="") -> str:
@@ -277,28 +295,43 @@ class MeshSet:
     @ti.func
     def query(self, m, x):
         """(phi, normal, closest, H, K, sharp, tri, bary) of mesh m at body-frame point x, phi > 0 on
-        the fluid side; tri is the global id of the closest point's triangle (-1 beyond the band).
+        the fluid side; tri is the global id of the closest point's triangle (-1 beyond the band);
+        sharp = 1 where the closest point lies on a sharp edge or vertex.
 
         Points whose interpolated distance is beyond the reach of rho_B (plus two cells) get the
-        interpolated value and skip the exact closest-triangle search."""
+        interpolated value and skip the exact closest-triangle search.  Closest triangles touching a
+        sharp vertex give the flat mesh's distance and gradient with H = K = 0 (module docstring)."""
         phi, normal, in_band = self.sdf.sample(m, x)
         closest = x
-        tri = -1
+        tri, feature = -1, -1
         bary = 0.0 * x
         if ti.abs(phi) <= self.reach + 2.0 * self.sdf.grid_spacing[m]:
-            phi, normal, closest, tri, bary = self.sdf.closest_feature(m, x)
+            phi, normal, closest, tri, bary, feature = self.sdf.closest_feature(m, x)
         H = 0.0 * phi
         K = 0.0 * phi
         sign = self.sign[m]
         phi = sign * phi
         normal = sign * normal
+        sharp = 0
         if tri >= 0:
-            H, K, smooth_normal = self.curvature.interpolate(tri, bary)
-            if self.smooth[m]:
-                # the curvature normal already points into the fluid; so does delta's sign
-                phi = (x - closest).dot(smooth_normal) - self._smooth_offset(tri, bary)
-                normal = smooth_normal
-        return phi, normal, closest, H, K, 0, tri, bary
+            sharp = self._on_sharp_feature(tri, feature)
+            if sharp == 0 and self.face_flat[tri] == 0:
+                H, K, smooth_normal = self.curvature.interpolate(tri, bary)
+                if self.smooth[m]:
+                    # the curvature normal already points into the fluid; so does delta's sign
+                    phi = (x - closest).dot(smooth_normal) - self._smooth_offset(tri, bary)
+                    normal = smooth_normal
+        return phi, normal, closest, H, K, sharp, tri, bary
+
+    @ti.func
+    def _on_sharp_feature(self, tri, feature):
+        """1 if the closest feature (of closest_feature) of triangle tri is a sharp edge or vertex."""
+        sharp = 0
+        if feature >= FEATURE_EDGE:
+            sharp = self.edge_sharp[self.sdf.face_edges[tri][feature - FEATURE_EDGE]]
+        elif feature >= FEATURE_VERTEX:
+            sharp = self.vertex_sharp[self.layout.faces[tri][feature - FEATURE_VERTEX]]
+        return sharp
 
     @ti.func
     def surface_velocity(self, tri, bary):
