@@ -6,15 +6,17 @@ Each case runs in a subprocess, in the repository given (this one, and --baselin
 version, for a before/after table), twice: "cold" with a fresh Taichi offline cache (TAICHI_TUBE_CACHE_DIR,
 which taichi_tube.runtime.init passes to ti.init as offline_cache_file_path) and "warm" with that cache
 filled by the cold run.  Both runs get a fresh HOME, so the mesh grids' disk cache (~/.cache/taichi_tube)
-is empty and every mesh grid is built in both; cold - warm is then the compile time.
+is empty and every mesh grid is built in both; cold - warm is then the compile time.  Each run reports wall seconds and the CPU seconds
+(user + system) of its process: on a shared machine the CPU time is the steadier measure of compile work.
 Scenes: a box tank with a fluid block and N different procedural meshes (icosphere, torus, capsule,
 cylinder) on its floor, f64 (the tests' precision), N steps through the CLI.  The smoke test is
 tests/test_mesh_solid.py::test_mesh_scene_runs_end_to_end_and_exports_the_solid (pytest, 5 steps).
-Wall-clock seconds of the whole subprocess (Python start and imports included, about 2 s).
+Seconds of the whole subprocess (Python start and imports included, about 2 s).
 """
 import argparse
 import os
 import pathlib
+import resource
 import subprocess
 import sys
 import tempfile
@@ -48,17 +50,22 @@ def scene_text(num_meshes: int) -> str:
         ""])
 
 
+def _children_cpu():
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def timed_run(cmd, repo, cache_dir, tmp):
-    """Wall seconds of cmd run in repo with the Taichi offline cache at cache_dir and a fresh HOME."""
+    """(wall, CPU) seconds of cmd run in repo with the Taichi offline cache at cache_dir and a fresh HOME."""
     home = pathlib.Path(tempfile.mkdtemp(dir=tmp, prefix="home"))
     env = dict(os.environ, TAICHI_TUBE_CACHE_DIR=str(cache_dir), HOME=str(home))
-    t0 = time.perf_counter()
+    cpu0, t0 = _children_cpu(), time.perf_counter()
     done = subprocess.run(cmd, cwd=repo, env=env, capture_output=True, text=True)
-    seconds = time.perf_counter() - t0
+    seconds, cpu = time.perf_counter() - t0, _children_cpu() - cpu0
     if done.returncode != 0:
         raise SystemExit(f"{' '.join(map(str, cmd))} failed in {repo} (exit {done.returncode}):\n"
                          f"{done.stdout[-3000:]}\n{done.stderr[-3000:]}")
-    return seconds
+    return seconds, cpu
 
 
 def cold_and_warm(cmd, repo, tmp):
@@ -85,15 +92,15 @@ def main(argv=None):
     args = ap.parse_args(argv)
     repos = ([("before", args.baseline.resolve())] if args.baseline else []) + [("after", REPO)]
     with tempfile.TemporaryDirectory() as tmp:
-        header = f"{'case':<32}" + "".join(f"{name + ' cold':>13}{name + ' warm':>13}{name + ' compile':>15}"
-                                           for name, _ in repos)
-        print("wall seconds per subprocess; compile = cold - warm (cold: empty Taichi offline cache)")
-        print(header)
+        print("seconds per subprocess, wall and CPU (user + system); cold: empty Taichi offline cache, warm: filled; "
+              "compile = cold - warm")
+        print(f"{'':<32}" + "".join(f"{name:^52}" for name, _ in repos))
+        print(f"{'case':<32}" + f"{'cold wall':>13}{'warm wall':>13}{'cold CPU':>13}{'compile CPU':>13}" * len(repos))
         for label, cmd in cases(args.meshes, args.steps, tmp):
             row = f"{label:<32}"
             for _, repo in repos:
-                cold, warm = cold_and_warm(cmd, repo, tmp)
-                row += f"{cold:13.1f}{warm:13.1f}{cold - warm:15.1f}"
+                (cold, cold_cpu), (warm, warm_cpu) = cold_and_warm(cmd, repo, tmp)
+                row += f"{cold:13.1f}{warm:13.1f}{cold_cpu:13.1f}{cold_cpu - warm_cpu:13.1f}"
             print(row, flush=True)
     return 0
 

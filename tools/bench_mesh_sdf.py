@@ -10,12 +10,16 @@ estimate on a shared machine).
     python tools/bench_mesh_sdf.py [--precision f32] [--threads 2] [--repeats 20]
 """
 import argparse
+import pathlib
+import sys
 import time
 
 import numpy as np
 import trimesh
 
-from taichi_tube import runtime
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+
+from taichi_tube import runtime  # noqa: E402
 from timing import report_timed  # noqa: E402  (tools/timing.py)
 
 
