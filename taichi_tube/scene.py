@@ -80,7 +80,7 @@ def build(scene) -> Parts:
     grid = NeighborGrid(lo, hi, h, len(x), max_neighbors=MAX_NEIGHBORS)
     b = scene.boundary
     solids = SolidSet(scene.solids, h, evaluate=tube.tube_func(b.order, float(b.factor), float(b.curvature_threshold),
-                                                                  float(b.wall_offset)))
+                                                                  float(b.wall_offset)), factor=b.factor)
     motions = PrescribedMotions(scene.solids)
     motions.advance(solids, 0.0, every=True)
     boundary = make_boundary(b, particles, solids, h)

@@ -69,6 +69,29 @@ class TubeMapsBoundary(BoundaryMethod):
                 s = self.solids.query(o, x)
         return s
 
+    @ti.func
+    def _piece_value(self, e, x):
+        """(SurfacePoint, rho_B, grad rho_B) of piece e at x: from the Tube Map values cached on a
+        mesh's grid (boundary_values: grid, x inside it: no closest-triangle search, no closed form),
+        else the closed form at the piece's d, H, K (order 0 at sharp points); 0 beyond reach."""
+        found = 0
+        s = self.solids.Surface(phi=0.0 * x[0], normal=0.0 * x, closest=x, H=0.0 * x[0], K=0.0 * x[0], sharp=0,
+                                tri=-1, bary=0.0 * x, velocity=0.0 * x)
+        value = 0.0 * x[0]
+        g = 0.0 * x
+        if ti.static(self.solids.has_grid_values):
+            if self.piece_kind[e] == OWN_SURFACE:
+                found, s, value, g = self.solids.cached_value(self.piece_solid[e], x)
+        if not found:
+            s = self._piece(e, x)
+            if s.phi < self.reach:
+                H, K = s.H, s.K
+                if s.sharp:
+                    H, K = 0.0 * H, 0.0 * K
+                value, slope = self.evaluate(s.phi, H, K, self.h)
+                g = slope * s.normal
+        return s, value, g
+
     @ti.kernel
     def _update(self):
         for i in range(self.p.n[None]):
@@ -78,17 +101,8 @@ class TubeMapsBoundary(BoundaryMethod):
             grad = 0.0 * x
             vb_dot_grad = 0.0 * x[0]
             for e in range(self.num_pieces):
-                s = self._piece(e, x)
+                s, value, g = self._piece_value(e, x)
                 if s.phi < self.reach:
-                    H, K = s.H, s.K
-                    if s.sharp:
-                        H, K = 0.0 * H, 0.0 * K
-                    value, slope = self.evaluate(s.phi, H, K, self.h)
-                    g = slope * s.normal
-                    if ti.static(self.solids.has_grid_values):       # Tube Map values cached on a grid
-                        found, cached, cached_grad = self.solids.cached_value(self.piece_solid[e], x)
-                        if found:
-                            value, g = cached, cached_grad
                     rho_b += value
                     grad += g
                     vb_dot_grad += s.velocity.dot(g)

@@ -1,9 +1,9 @@
 """What the solids of a scene are, and where they are now: shape, pose, velocity, and the force
 the fluid exerts on them, as Taichi fields indexed by solid.
 
-Solid o is an analytic shape (``kind[o]``, ``params[o]``: geometry/shapes.py) or a mesh (a
-:class:`~taichi_tube.solids.mesh_solid.MeshSolid`: SDF + curvature grid), both in the solid's body
-frame; its pose maps the body frame to the world, x_w = R x_b + c. Queries transform the point
+Solid o is an analytic shape (``kind[o]``, ``params[o]``: geometry/shapes.py) or mesh
+``mesh_index[o]`` of one :class:`~taichi_tube.solids.mesh_set.MeshSet` (SDF + curvature grids of all
+meshes in shared fields, one compiled query whatever their number), both in the solid's body frame; its pose maps the body frame to the world, x_w = R x_b + c. Queries transform the point
 into the body frame, so a rigidly moving solid is never rebuilt. How a solid moves is not its
 business: motion drivers (solids/animated.py now; rigid dynamics later) call :meth:`set_pose`.
 How a boundary method represents a solid (Tube Maps: a box tank as six planes) is the method's
@@ -15,10 +15,10 @@ import taichi as ti
 
 from taichi_tube import runtime
 from taichi_tube.geometry import shapes
-from taichi_tube.solids.mesh_solid import MeshSolid
+from taichi_tube.solids.mesh_set import MeshSet, MeshSpec
 from taichi_tube.solids.surface import surface_point_type
 
-KIND_MESH = -1          # a solid answered by a MeshSolid, not by shapes.shape_query
+KIND_MESH = -1          # a solid answered by the MeshSet, not by shapes.shape_query
 
 
 @ti.data_oriented
@@ -26,23 +26,31 @@ class SolidSet:
     """Solids as fields. ``evaluate`` is the Tube Maps function (boundary/tube.py: tube_func);
     mesh solids with ``boundary_values: grid`` use it to cache values at their grid nodes."""
 
-    def __init__(self, solid_configs, support_radius, evaluate=None, mesh_cache_dir=None):
+    def __init__(self, solid_configs, support_radius, evaluate=None, mesh_cache_dir=None, factor=5.0):
         self.configs = list(solid_configs)
         self.names = [c.name for c in self.configs]
         self.num_solids = len(self.configs)
-        self.meshes, self.mesh_solid, self.mesh_log = [], [], []
-        shape_of = []
-        for o, config in enumerate(self.configs):
+        shape_of, mesh_index, specs = [], [], []
+        for config in self.configs:
             if config.shape == "mesh":
-                self.mesh_solid.append(o)
-                self.meshes.append(self._build_mesh(config, support_radius, evaluate, mesh_cache_dir))
+                mesh_index.append(len(specs))
+                specs.append(self._mesh_spec(config))
                 shape_of.append(None)
             else:
+                mesh_index.append(-1)
                 shape_of.append(config.build_shape(support_radius))
         self.shapes = shape_of                    # analytic shapes (None for meshes), body frame
+        self.meshes = MeshSet(specs, support_radius, factor, evaluate) if specs else None
+        self.has_meshes = self.meshes is not None
+        self.mesh_log = []
+        if self.has_meshes:
+            # No deformers yet: every mesh is rigid in its body frame, so its grid is built once.
+            self.meshes.prepare(mesh_cache_dir)
+            self.mesh_log = [f"{line} once (rigid in its body frame: never rebuilt)" for line in self.meshes.log]
         real = runtime.real()
         count = max(self.num_solids, 1)
         self.kind = ti.field(ti.i32, count)
+        self.mesh_index = ti.field(ti.i32, count)                # mesh of solid o in self.meshes, -1: none
         self.params = ti.Vector.field(shapes.PARAM_SIZE, real, count)
         self.rotation = ti.Matrix.field(3, 3, real, count)       # x_w = R x_b + c
         self.translation = ti.Vector.field(3, real, count)
@@ -53,27 +61,23 @@ class SolidSet:
         self.Surface = surface_point_type()
         if self.num_solids:
             self.kind.from_numpy(np.array([KIND_MESH if s is None else s.kind for s in shape_of], dtype=np.int32))
+            self.mesh_index.from_numpy(np.array(mesh_index, dtype=np.int32))
             self.params.from_numpy(np.stack([np.zeros(shapes.PARAM_SIZE) if s is None else s.pack()
                                              for s in shape_of]).astype(runtime.np_real()))
         self._poses = [(np.eye(3), np.zeros(3))] * self.num_solids
         for o in range(self.num_solids):
             self.set_pose(o, np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3))
 
-    def _build_mesh(self, config, support_radius, evaluate, cache_dir):
+    @staticmethod
+    def _mesh_spec(config):
         vertices, faces = config.load()
-        mesh = MeshSolid(vertices, faces, support_radius, spacing=config.grid.spacing, margin=config.grid.margin,
-                         container=config.container, smooth_distance=config.smooth_distance,
-                         boundary_values=config.boundary_values, evaluate=evaluate)
-        # No deformers yet: every mesh is rigid in its body frame, so its grid is built once.
-        cached = mesh.load_or_refresh(cache_dir) if config.cache else (mesh.refresh() or False)
-        self.mesh_log.append(f"mesh '{config.name}': {len(faces)} triangles, grid {mesh.sdf.shape} at spacing "
-                             f"{mesh.spacing:.4g} m, {'loaded from the disk cache' if cached else 'built'} once "
-                             f"(rigid in its body frame: never rebuilt)")
-        return mesh
+        return MeshSpec(config.name, vertices, faces, spacing=config.grid.spacing, margin=config.grid.margin,
+                        container=config.container, smooth_distance=config.smooth_distance,
+                        boundary_values=config.boundary_values, cache=config.cache)
 
     @property
     def has_grid_values(self) -> bool:
-        return any(m.grid_values for m in self.meshes)
+        return self.has_meshes and self.meshes.has_grid_values
 
     # ------------------------------------------------------------------ poses (set by motion drivers)
     def set_pose(self, o: int, R, c, v, w) -> None:
@@ -91,12 +95,13 @@ class SolidSet:
 
     # ------------------------------------------------------------------ queries (ti.func, world frame)
     @ti.func
-    def _world(self, o, phi, n_b, closest_b, H, K, sharp, tri, bary):
-        """A body-frame answer of solid o as a world-frame SurfacePoint with the surface velocity."""
+    def _world(self, o, phi, n_b, closest_b, H, K, sharp, tri, bary, deformation_b):
+        """A body-frame answer of solid o as a world-frame SurfacePoint; the surface velocity is the
+        rigid motion's plus the deformation's (body frame) at the closest point."""
         R = self.rotation[o]
         c = self.translation[o]
         closest = R @ closest_b + c
-        velocity = self.linear_velocity[o] + self.angular_velocity[o].cross(closest - c)
+        velocity = self.linear_velocity[o] + self.angular_velocity[o].cross(closest - c) + R @ deformation_b
         return self.Surface(phi=phi, normal=R @ n_b, closest=closest, H=H, K=K, sharp=sharp, tri=tri, bary=bary,
                             velocity=velocity)
 
@@ -109,7 +114,7 @@ class SolidSet:
         """An analytic shape (kind, packed params) given in solid o's body frame, posed and moving
         with o, at world point x: a SurfacePoint (boundary methods represent solids with these)."""
         phi, n_b, closest_b, H, K, sharp = shapes.shape_query(kind, params, self._body(o, x))
-        return self._world(o, phi, n_b, closest_b, H, K, sharp, -1, 0.0 * x)
+        return self._world(o, phi, n_b, closest_b, H, K, sharp, -1, 0.0 * x, 0.0 * x)
 
     @ti.func
     def query(self, o, x):
@@ -118,34 +123,37 @@ class SolidSet:
         phi, n_b, closest_b, H, K, sharp = shapes.shape_query(self.kind[o], self.params[o], x_b)
         tri = -1
         bary = 0.0 * x
-        if self.kind[o] == KIND_MESH:
-            phi, n_b, closest_b, H, K, sharp, tri, bary = self._mesh_query(o, x_b)
-        return self._world(o, phi, n_b, closest_b, H, K, sharp, tri, bary)
-
-    @ti.func
-    def _mesh_query(self, o, x_b):
-        phi = 0.0 * x_b[0]
-        n_b, closest_b, bary = 0.0 * x_b, x_b, 0.0 * x_b
-        H, K, sharp, tri = 0.0 * phi, 0.0 * phi, 0, -1
-        for m in ti.static(range(len(self.meshes))):
-            if o == self.mesh_solid[m]:
-                phi, n_b, closest_b, H, K, sharp = self.meshes[m].query(x_b)
-        return phi, n_b, closest_b, H, K, sharp, tri, bary
+        deformation = 0.0 * x
+        if ti.static(self.has_meshes):
+            m = self.mesh_index[o]
+            if m >= 0:
+                phi, n_b, closest_b, H, K, sharp, tri, bary = self.meshes.query(m, x_b)
+                deformation = self.meshes.surface_velocity(tri, bary)
+        return self._world(o, phi, n_b, closest_b, H, K, sharp, tri, bary, deformation)
 
     @ti.func
     def cached_value(self, o, x):
-        """(found, rho_B, grad rho_B) for a mesh solid with boundary_values: grid, else found = 0."""
+        """(found, SurfacePoint, rho_B, grad rho_B) of a mesh solid with boundary_values: grid at a
+        world point x inside its value grid, without a closest-triangle search: rho_B and its gradient
+        from the node values, phi and the normal from the grid's trilinear sample (closest = x - phi n),
+        the feature of the nearest node; found = 0 for every other solid or point."""
         found = 0
         rho = 0.0 * x[0]
         grad = 0.0 * x
-        x_b = self._body(o, x)
-        for m in ti.static(range(len(self.meshes))):
-            if ti.static(self.meshes[m].grid_values):
-                if o == self.mesh_solid[m]:
-                    found = 1
-                    rho, grad_b = self.meshes[m].cached_value(x_b)
+        surface = self.Surface(phi=0.0 * x[0], normal=0.0 * x, closest=x, H=0.0 * x[0], K=0.0 * x[0], sharp=0,
+                               tri=-1, bary=0.0 * x, velocity=0.0 * x)
+        if ti.static(self.has_grid_values):
+            m = self.mesh_index[o]
+            if m >= 0:
+                x_b = self._body(o, x)
+                found, rho, grad_b = self.meshes.cached_value(m, x_b)
+                if found:
+                    phi, n_b = self.meshes.sample(m, x_b)
+                    tri, bary = self.meshes.nearest_node_feature(m, x_b)
+                    surface = self._world(o, phi, n_b, x_b - phi * n_b, 0.0 * phi, 0.0 * phi, 0, tri, bary,
+                                          self.meshes.surface_velocity(tri, bary))
                     grad = self.rotation[o] @ grad_b
-        return found, rho, grad
+        return found, surface, rho, grad
 
     # ------------------------------------------------------------------ export
     def surface_meshes(self, extent: float):
