@@ -21,7 +21,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
 from taichi_tube import load_scene, runtime  # noqa: E402
 
-CLASSES = {0: "interior", 1: "one wall", 2: "edge (2 walls)", 3: "corner (3 walls)"}
+NEAR = 0.6               # x h: a wall this close puts a particle in its neighbourhood class
 
 
 def main(argv=None):
@@ -35,12 +35,10 @@ def main(argv=None):
     scene = load_scene(args.scene, args.set)
     runtime.init(arch=scene.simulation.arch, precision=scene.simulation.precision)
     from taichi_tube.sim import Simulation
-    from taichi_tube.boundary.tank_faces import box_tank_faces
-    from taichi_tube.geometry.shapes import Box
+    from taichi_tube.reference.wall_density import CLASSES, walls_near, wall_entries
 
     h, rho0 = scene.support_radius, scene.fluid.density0
-    shapes_ = [s.build_shape(h) for s in scene.solids]
-    entries = [e for s in shapes_ for e in (box_tank_faces(s) if isinstance(s, Box) and s.container else [s])]
+    entries = wall_entries([s.build_shape(h) for s in scene.solids])
     sim = Simulation(scene)
     n0 = sim.particles.num_active
     print(f"{scene.name}: {n0} particles, h = {h:g} m, {len(entries)} solid entries, "
@@ -55,7 +53,7 @@ def main(argv=None):
         err = d["rho"] / rho0 - 1.0
         worst, deepest = max(worst, err.max()), min(deepest, phi.min())
         if sim.time >= 0.5 * scene.simulation.end_time:
-            walls = np.minimum((phi < 0.6 * h).sum(axis=0), 3)
+            walls = walls_near(d["x"], entries, NEAR * h)
             for k in CLASSES:
                 by_class[k].append(err[walls == k])
         if sim.time >= next_report - 1e-12:
@@ -76,30 +74,21 @@ def main(argv=None):
 
 def boundary_model_error(scene, sim, entries, args):
     """rho_B of the model at the final positions against Monte Carlo of Eq. 8 (rho0 = 1)."""
-    from taichi_tube.reference.ground_truth import rho_b_monte_carlo
+    from taichi_tube.reference.wall_density import CLASSES, eq8_phi, model_minus_eq8, walls_near
     if not scene.solids:
         return
     h = scene.support_radius
-    shapes = [s.build_shape(h) for s in scene.solids]
-
-    def union_phi(points):
-        return np.min([shape.phi(points) for shape in shapes], axis=0)
-
+    phi = eq8_phi([s.build_shape(h) for s in scene.solids], getattr(sim.parts.boundary, "delta", 0.0))
     d = sim.particles.to_numpy(["x", "rho_b"])
-    phi = np.stack([e.phi(d["x"]) for e in entries])
-    walls = np.minimum((phi < 0.6 * h).sum(axis=0), 3)
+    walls = walls_near(d["x"], entries, NEAR * h)
     rng = np.random.default_rng(0)
     print(f"boundary model rho_B - Eq. 8 (Monte Carlo, {args.mc_samples} samples, rho0 = 1), final positions:")
     for k, name in CLASSES.items():
         idx = np.flatnonzero(walls == k)[: args.sample]
         if k == 0 or idx.size == 0:
             continue
-        errors, stderr = [], []
-        for i in idx:
-            truth, se = rho_b_monte_carlo(union_phi, d["x"][i], h, args.mc_samples, rng, factor=scene.boundary.factor)
-            errors.append(d["rho_b"][i] - truth)
-            stderr.append(se)
-        errors = np.array(errors)
+        errors, stderr = model_minus_eq8(d["x"][idx], d["rho_b"][idx], phi, h, args.mc_samples, rng,
+                                         factor=scene.boundary.factor)
         print(f"  {name:<18} particles {idx.size:4d}  mean {errors.mean():+.4f}  max |err| {np.abs(errors).max():.4f}"
               f"  (Monte Carlo s.e. ~{np.mean(stderr):.4f})")
 

@@ -5,6 +5,8 @@ After :meth:`BoundaryMethod.update`, for every fluid particle i:
   particles.rho_b[i]       dimensionless boundary density (enters rho as rho0 * rho_b)
   particles.grad_rho_b[i]  its gradient with respect to x_i [1/m]
   vb_dot_grad[i]           sum over contributions of v_solid . grad rho_B,c [1/s] (moving walls)
+  evaluated_at[i]          x_i when they were evaluated: where the boundary's force on i acts over
+                           the step (x_i itself moves on in the advection that ends the step)
   contacts of i            one per surface piece within reach (k < contact_count[i]):
                            contact_solid[i, k]  the solid it belongs to,
                            contact_grad[i, k]   its share of grad rho_B (the shares sum to grad_rho_b[i]),
@@ -41,6 +43,7 @@ class BoundaryMethod:
         real = runtime.real()
         n = particles.n_max
         self.vb_dot_grad = ti.field(real, n)
+        self.evaluated_at = ti.Vector.field(3, real, n)
         self.pressure_weight = ti.field(real, n)        # sum of m kappa over the step [kg]
         self.contact_count = ti.field(ti.i32, n)
         self.contact_solid = ti.field(ti.i32, (n, MAX_CONTACTS))
@@ -103,6 +106,7 @@ class BoundaryMethod:
         self.p.rho_b[i] = rho_b
         self.p.grad_rho_b[i] = grad
         self.vb_dot_grad[i] = vb_dot_grad
+        self.evaluated_at[i] = self.p.x[i]
         if self.contact_count[i] > 0:
             ti.atomic_add(self.near_boundary[None], 1)
 

@@ -353,8 +353,9 @@ class Box(Shape):
         second = -np.sort(q, axis=1)[:, 1]                    # distance to the 2nd nearest face
         sharp = np.where(inside, second <= self.sharp_band, np.sum(q > 0.0, axis=1) >= 2)
         zeros = np.zeros(n)
-        return ShapeQuery(phi, normal_local @ self.rotation.T,
-                          self.center + closest_local @ self.rotation.T, zeros, zeros.copy(), sharp)
+        to_frame = np.ascontiguousarray(self.rotation.T)     # (N, 3) @ a transposed view is ~20x slower
+        return ShapeQuery(phi, normal_local @ to_frame, self.center + closest_local @ to_frame,
+                          zeros, zeros.copy(), sharp)
 
     def _obstacle_mesh(self, extent):
         t = np.eye(4)

@@ -43,10 +43,11 @@ class Coupler:
 
     def fluid_reaction(self) -> tuple[np.ndarray, np.ndarray]:
         """(force, torque about the world origin) the boundary exerted on the fluid during the
-        last step: -pressure_weight * grad rho_B at each particle (the third law's other side)."""
+        last step: -pressure_weight * grad rho_B at each particle, acting where the boundary was
+        evaluated (the third law's other side)."""
         n = self.boundary.p.num_active
         w = self.boundary.pressure_weight.to_numpy()[:n]
         grad = self.boundary.p.grad_rho_b.to_numpy()[:n]
-        x = self.boundary.p.x.to_numpy()[:n]
+        x = self.boundary.evaluated_at.to_numpy()[:n]
         f = -w[:, None] * grad
         return f.sum(axis=0), np.cross(x, f).sum(axis=0)
