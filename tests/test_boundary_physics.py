@@ -2,19 +2,22 @@
 the force split between two solids that share particles, the buoyancy of a fixed submerged sphere,
 and the boundary density of a settled column at walls, edges and corners against Eq. 8.
 
-Two scenes, each run once per module (f64, r = 2 cm, h = 8 cm, water at rest in a box tank):
-  lone sphere  one fixed sphere R = 0.12 m = 6 r = 1.5 h in the middle of the water;
-  sphere pair  two fixed spheres R = 0.10 m side by side, a gap of 0.75 h between them, both and
-               the tank posed by a keyframe rotation that leaves their shape in place (so each
-               solid's origin, about which its torque is reported, is away from its centre).
-Every solid is farther than the boundary's reach from every other solid except the pair from each
-other, so a particle's contacts on two solids are contacts on both spheres of the pair.
-Forces are averaged (weighted by dt) over [WINDOW_FROM, END_TIME]: the force on a submerged
-sphere keeps changing for about 0.9 s after the damped settling (the free surface settles, the
-layers around the sphere reorder), and is steady to about 1 % over 0.25 s windows after that.
+Two scenes, each run once per module (f64, r = 2 cm, h = 8 cm, water at rest in a box tank,
+300 damped settling steps, then 2 s):
+  lone sphere  one fixed sphere R = 0.10 m = 5 r in the middle of the water (2412 particles);
+  sphere pair  two fixed spheres R = 0.10 m side by side, 0.75 h apart (3574 particles); they and
+               the tank are posed by a keyframe rotation that leaves their shape in place, so each
+               solid's origin, about which its torque is reported, is away from its centre.
+Solids are more than twice the boundary's reach (1.2 h) apart, except the pair from each other:
+a particle with contacts on two solids has them on both spheres of the pair (checked).
+Forces are averaged (weighted by dt) over (WINDOW_FROM, END_TIME]: with wall_offset 0 the force
+on a submerged sphere creeps up by 15 % over the first 0.9 s after settling; after that its
+0.25 s means scatter by about 5 % and 1 s means by about 1 %.
 
-tools/mutations.py runs these tests against three wrong models; every test here fails under at
-least one of them (the docstrings say which).
+The buoyancy bounds assert the physics (rho0 g V), not today's model: with today's default
+boundary.wall_offset = 0 the fluid's edge sits 0.65 r off a sphere (rho0 g V x1.44) and the
+buoyancy and split tests fail; with wall_offset 0.8 every test here passes. tools/mutations.py
+runs these tests against wrong models: each test fails under at least one (its docstring says which).
 """
 import numpy as np
 import pytest
@@ -167,11 +170,13 @@ def test_two_spheres_sharing_particles_split_the_force(sphere_pair):
 
     Independent derivation: the scene is mirror-symmetric about the gap's mid-plane, and in water
     at rest the pressure is hydrostatic in the gap too, so each sphere's horizontal force is zero
-    and its vertical force rho0 g V (Archimedes, per closed surface, whatever its neighbour). The
-    bounds: vertical as the lone sphere's (BUOYANCY_TOLERANCE); horizontal SIDE_TOLERANCE = 5 % of
-    rho0 g V against measured |F_x|, |F_z| <= 2 % (0.25 s windows scatter by 3-7 %: the 1 s mean
-    by ~2 %). All contacts given to the first solid take the gap particles' push off the right
-    sphere, which then feels the outer water's push toward the left, measured -0.5 rho0 g V."""
+    and its vertical force rho0 g V (Archimedes, per closed surface, whatever its neighbour).
+    Bounds: vertical as the lone sphere's (BUOYANCY_TOLERANCE); horizontal SIDE_TOLERANCE = 5 % of
+    rho0 g V, against measured |F_x|, |F_z| <= 1.2 % (wall_offset 0.8; <= 2 % at 0) while single
+    0.25 s windows reach 6 %. Measured (wall_offset 0.8): vertical x1.007 (left), x0.976 (right).
+    Giving all of a particle's contacts to its first solid hands the gap particles' push on the
+    right sphere to the left one: the outer water then pushes them together with 0.39 and
+    0.40 rho0 g V, and the vertical split becomes x1.04 / x0.94. rho_B x1.3: vertical x1.10."""
     mean = sphere_pair.mean_force()
     buoyancy = _buoyancy(sphere_pair.rho0)
     for name, f in zip(("left", "right"), mean[1:]):
@@ -186,10 +191,11 @@ def test_fixed_submerged_sphere_feels_its_buoyancy(lone_sphere):
 
     The bound: in SPH the fluid ends a little off the wall, and the sphere feels rho0 g V' for
     the sphere grown by that offset delta: V'/V = (1 + delta/R)^3. The model must put the fluid's
-    edge on the wall to within WALL_TOLERANCE = r/10 (a twentieth of the particle spacing: the
-    settled shell around the sphere moves by ~r/20 between 0.25 s windows), which at R = 5 r gives
-    6.1 %. Measured: delta = +0.65 r (rho0 g V x1.45) with wall_offset 0, about 0 with 0.8 (x0.99..1.00).
-    rho_B x1.3 moves the fluid's edge out by 0.12..0.17 r (measured at wall_offset 0 and 1)."""
+    edge on the wall to within WALL_TOLERANCE = r/10, which at R = 5 r gives 6.1 %: above the
+    scatter of 1 s means (x0.976..1.007 over the three spheres at wall_offset 0.8, +-0.03 r) and
+    below what rho_B x1.3 does (the edge moves out by 0.16 r: x1.0005 -> x1.097, wall_offset 0.8).
+    Measured: x1.444 (delta = +0.65 r) with wall_offset 0, x1.0005 with 0.8; (tank + sphere) /
+    weight = 1.0000 +- 0.0004."""
     mean = lone_sphere.mean_force()
     buoyancy = _buoyancy(lone_sphere.rho0)
     tank, ball = mean
@@ -204,14 +210,16 @@ def test_settled_column_density_at_walls_edges_corners_matches_eq8(lone_sphere):
     deepest into it (smallest largest distance to its faces). There:
       * the model's rho_B equals Monte Carlo of Eq. 8 with the exact SDF (box tank and sphere,
         shrunk by the wall offset) within 4 standard errors plus MODEL_BOUND of the class:
-        faces and edges are exact up to the edge table's interpolation (measured within 2.1
-        standard errors, 400k samples); at a corner the model leaves the three faces' common
-        over-count (measured -0.006 at the corner particle);
+        faces and edges are exact up to the edge table's interpolation (measured within 1.5
+        standard errors here, 2.1 over 30 particles with 400k samples each); at a corner the
+        model leaves the three faces' common over-count (measured -0.002..-0.006 at the corner
+        particles);
       * the fluid density with Eq. 8 for the boundary term, rho/rho0 - (rho_B - Eq. 8), is 1
         within the same bound plus DENSITY_TOLERANCE: the fluid really fills the space at rest;
       * the solver's own density below the surface layer is rho0 within DENSITY_TOLERANCE.
-    Removing the edge correction over-counts 0.03..0.07 at edges and corners; rho_B x1.3 adds
-    0.1 (both measured at these particles)."""
+    Measured at wall_offset 0.8 (standard errors 0.0019): removing the edge correction
+    over-counts +0.030..0.034 at the edge particles and +0.062..0.066 at the corners; rho_B x1.3
+    is off by +0.07 or more at every class."""
     run = lone_sphere
     scene, boundary = run.scene, run.sim.parts.boundary
     h = scene.support_radius

@@ -96,7 +96,8 @@ def apply(patch: Patch, tree: pathlib.Path, label: str) -> None:
 
 
 def run_tests(tree: pathlib.Path, tests: list[str], label: str) -> dict[str, str]:
-    """pytest in a subprocess from ``tree``: {test id: passed / FAILED / ERROR / skipped}."""
+    """pytest in a subprocess from ``tree``: {test id: passed / FAILED / ERROR / skipped}; prints
+    each test that did not pass with the first line of its message."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree), os.environ.get("PYTHONPATH", "")]),
                PYTHONDONTWRITEBYTECODE="1")
     where = subprocess.run([sys.executable, "-c", "import taichi_tube; print(taichi_tube.__file__)"], cwd=tree,
@@ -113,9 +114,12 @@ def run_tests(tree: pathlib.Path, tests: list[str], label: str) -> dict[str, str
     results = {}
     for case in ET.parse(report).getroot().iter("testcase"):
         name = f"{case.get('classname').rsplit('.', 1)[-1]}::{case.get('name')}"
-        tags = {child.tag for child in case}
+        tags = {child.tag: child for child in case}
         results[name] = ("FAILED" if "failure" in tags else "ERROR" if "error" in tags
                          else "skipped" if "skipped" in tags else "passed")
+        if results[name] in ("FAILED", "ERROR"):
+            message = (tags.get("failure", tags.get("error")).get("message") or "").splitlines()
+            print(f"    {results[name]} {name}: {message[0][:200] if message else ''}", flush=True)
     return results
 
 
@@ -133,11 +137,12 @@ def table(columns: dict[str, dict[str, str]]) -> str:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tests", nargs="+", default=DEFAULT_TESTS)
-    ap.add_argument("--only", nargs="+", metavar="NAME", help="run only these mutations (names as in the table)")
+    ap.add_argument("--only", nargs="*", metavar="NAME",
+                    help="run only these mutations (names as in the table; none: the baseline only)")
     ap.add_argument("--wall-offset", type=float, help="default of boundary.wall_offset in every copy")
     ap.add_argument("--keep", action="store_true", help="keep the temporary copies (their paths are printed)")
     args = ap.parse_args(argv)
-    chosen = [m for m in MUTATIONS if not args.only or m.name in args.only]
+    chosen = [m for m in MUTATIONS if args.only is None or m.name in args.only]
     unknown = set(args.only or []) - {m.name for m in MUTATIONS}
     if unknown:
         sys.exit(f"mutations: --only: unknown {sorted(unknown)}; known: {[m.name for m in MUTATIONS]}")
