@@ -162,6 +162,8 @@ def first_layer(samples):
 def _append_csv(name, row):
     OUT.mkdir(parents=True, exist_ok=True)
     path = OUT / name
+    if path.exists() and path.read_text().split("\n", 1)[0] != ",".join(row):
+        path.rename(path.with_name(f"{path.stem}_{int(path.stat().st_mtime)}.csv"))   # other columns: keep aside
     new = not path.exists()
     with path.open("a", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(row))
@@ -204,7 +206,7 @@ def summarise(row, t, dt, f_obstacle, f_tank, t_from, weight, expected):
 
 
 HEADER = (f"{'run':<26}{'N':>8}{'steps':>7}{'Fy obst':>9}{'Fx,Fz obst':>14}{'rho0gV':>8}{'err %':>8}"
-          f"{'Fy tank':>9}{'weight':>8}{'sum %':>7}{'max rho err %':>14}{'max |v|':>9}{'inside':>7}"
+          f"{'Fy tank':>9}{'weight':>8}{'sum %':>7}{'rho err %':>14}{'|v| max':>12}{'inside':>7}"
           f"{'layer obst':>11}{'layer floor':>12}{'wall s':>8}")
 
 
@@ -212,7 +214,8 @@ def format_row(row):
     return (f"{row['run']:<26}{row['particles']:>8d}{row['steps']:>7d}{row['F_obstacle_y']:9.2f}"
             f"{row['F_obstacle_x']:7.2f},{row['F_obstacle_z']:6.2f}{row['expected_N']:8.2f}{row['error_pct']:+8.2f}"
             f"{row['F_tank_y']:9.1f}{row['weight_N']:8.1f}{row['sum_check_pct']:+7.2f}"
-            f"{row['max_density_error_pct']:14.3f}{row['max_speed']:9.4f}{row['inside_or_pushed']:7d}"
+            f"{row['max_density_error_pct']:7.2f}/{row['max_density_error_window_pct']:<6.2f}"
+            f"{row['max_speed']:6.2f}/{row['max_speed_window']:<5.2f}{row['inside_or_pushed']:7d}"
             f"{row['layer_obstacle_mean']:11.2f}{row['layer_floor_mean']:12.2f}{row['wall_s']:8.0f}")
 
 
@@ -229,9 +232,9 @@ def run_ours(radius, shape, order, args):
     p, rho0, r = sim.particles, scene.fluid.density0, radius
     tank, obstacle = scene.solids[0].build_shape(), obstacle_shape(shape)
     t, dts, fo, ft = [], [], [], []
-    max_err = max_err_window = max_speed = 0.0
+    max_err = max_err_window = max_speed = max_speed_window = 0.0
     min_phi = math.inf
-    layer_o, layer_f = [], []
+    layer_o, layer_f, mean_speeds = [], [], []
     t1 = time.perf_counter()
     while sim.time < scene.simulation.end_time - 1e-12:
         dt = sim.step()
@@ -242,10 +245,11 @@ def run_ours(radius, shape, order, args):
         fo.append(force[1])
         d = p.to_numpy(["rho", "v"])
         err = float(d["rho"].max() / rho0 - 1.0)
-        max_err = max(max_err, err)
-        max_speed = max(max_speed, float(np.linalg.norm(d["v"], axis=1).max()))
+        speed = np.linalg.norm(d["v"], axis=1)
+        max_err, max_speed = max(max_err, err), max(max_speed, float(speed.max()))
         if sim.time > args.t_from + 1e-9:
-            max_err_window = max(max_err_window, err)
+            max_err_window, max_speed_window = max(max_err_window, err), max(max_speed_window, float(speed.max()))
+            mean_speeds.append(float(speed.mean()))
         if sim.steps % SAMPLE_EVERY == 0:
             x = p.to_numpy(["x"])["x"]
             min_phi = min(min_phi, float(min(tank.phi(x).min(), obstacle.phi(x).min())) / r)
@@ -262,7 +266,8 @@ def run_ours(radius, shape, order, args):
            "dt": args.dt, "end_time": args.end_time, "t_from": args.t_from, "scene": str(path.relative_to(ROOT))}
     summarise(row, t, dts, fo, ft, args.t_from, weight, RHO0 * G * VOLUME[shape])
     row.update({"max_density_error_pct": 100 * max_err, "max_density_error_window_pct": 100 * max_err_window,
-                "max_speed": max_speed, "min_phi_over_r": min_phi,
+                "max_speed": max_speed, "max_speed_window": max_speed_window,
+                "mean_speed_window": float(np.mean(mean_speeds)), "min_phi_over_r": min_phi,
                 "inside_or_pushed": int(sim.counters["pushed_out"]),
                 "layer_obstacle_peak": peak_o, "layer_obstacle_mean": mean_o,
                 "layer_floor_peak": peak_f, "layer_floor_mean": mean_f,
@@ -369,7 +374,8 @@ def run_splishsplash(radius, shape, method, order, args):
                 "python_getForceAndTorque": res["python_getForceAndTorque"],
                 "max_density_error_pct": res["max_density_error_pct"],
                 "max_density_error_window_pct": res["max_density_error_window_pct"],
-                "max_speed": res["max_speed"], "min_phi_over_r": res["min_phi_over_r"],
+                "max_speed": res["max_speed"], "max_speed_window": res["max_speed_window"],
+                "mean_speed_window": res["mean_speed_window"], "min_phi_over_r": res["min_phi_over_r"],
                 "inside_or_pushed": res["inside"],
                 "layer_obstacle_peak": res["layer_obstacle"][0], "layer_obstacle_mean": res["layer_obstacle"][1],
                 "layer_floor_peak": res["layer_floor"][0], "layer_floor_mean": res["layer_floor"][1],
@@ -429,8 +435,8 @@ def _worker(folder: pathlib.Path):
     tm.setTime(0.0)
     relax_s = time.perf_counter() - t0 - init_s
     tank, obstacle = _tank_shape(), obstacle_shape(shape)
-    series, layer_o, layer_f = [], [], []
-    max_err = max_err_window = max_speed = 0.0
+    series, layer_o, layer_f, mean_speeds = [], [], [], []
+    max_err = max_err_window = max_speed = max_speed_window = 0.0
     min_phi, inside = math.inf, 0
     rho0 = float(fm.getDensity0())
     loop_start = time.perf_counter()
@@ -440,10 +446,11 @@ def _worker(folder: pathlib.Path):
         t = steps * dt                    # (its clock is float32)
         series.append([t, dt, *f_obstacle, *f_tank])
         err = float(fields("density").max() / rho0 - 1.0)
-        max_err = max(max_err, err)
-        max_speed = max(max_speed, float(np.linalg.norm(fields("velocity"), axis=1).max()))
+        speed = np.linalg.norm(fields("velocity"), axis=1)
+        max_err, max_speed = max(max_err, err), max(max_speed, float(speed.max()))
         if t > job["t_from"] + 1e-6:
-            max_err_window = max(max_err_window, err)
+            max_err_window, max_speed_window = max(max_err_window, err), max(max_speed_window, float(speed.max()))
+            mean_speeds.append(float(speed.mean()))
         if steps % SAMPLE_EVERY == 0:
             x = fields("position").astype(float)
             phi = np.minimum(tank.phi(x), obstacle.phi(x))
@@ -464,6 +471,7 @@ def _worker(folder: pathlib.Path):
     result = {"n": int(fm.numActiveParticles()), "mass": float(fm.getMass(0)), "masses": masses,
               "python_getForceAndTorque": python_reads, "max_density_error_pct": 100 * max_err,
               "max_density_error_window_pct": 100 * max_err_window, "max_speed": max_speed,
+              "max_speed_window": max_speed_window, "mean_speed_window": float(np.mean(mean_speeds)),
               "min_phi_over_r": min_phi, "inside": inside, "layer_obstacle": first_layer(layer_o),
               "layer_floor": first_layer(layer_f), "init_s": init_s, "relax_s": relax_s, "loop_s": loop_s,
               "maps": maps}
