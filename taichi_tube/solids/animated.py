@@ -5,17 +5,9 @@ the material point now at world position p is v(p) = c_dot + omega x (p - c).
 """
 import numpy as np
 
-from taichi_tube.config import rotation_matrix_xyz_deg
+from taichi_tube.geometry.transforms import rotation_matrix_axis_angle, rotation_matrix_xyz_deg
 
 _FD_STEP = 1e-5          # seconds, central differences for keyframe velocities
-
-
-def _axis_angle(axis, angle):
-    """Rodrigues' rotation matrix about a unit axis."""
-    axis = np.asarray(axis, dtype=np.float64)
-    axis = axis / np.linalg.norm(axis)
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
 
 
 class PrescribedMotion:
@@ -33,7 +25,7 @@ class PrescribedMotion:
         if m.type == "translate":
             return np.eye(3), np.asarray(m.velocity, dtype=np.float64) * t
         if m.type == "rotate":
-            R = _axis_angle(m.axis, m.angular_velocity * t)
+            R = rotation_matrix_axis_angle(m.axis, m.angular_velocity * t)
             center = np.asarray(m.center, dtype=np.float64)
             return R, center - R @ center
         return self._keyframe_pose(t)
@@ -67,3 +59,23 @@ class PrescribedMotion:
         skew = (R1 - R0) / (2 * _FD_STEP) @ self.pose(t)[0].T  # R_dot R^T = [omega]_x
         omega = np.array([skew[2, 1] - skew[1, 2], skew[0, 2] - skew[2, 0], skew[1, 0] - skew[0, 1]]) / 2
         return (c1 - c0) / (2 * _FD_STEP), omega
+
+
+class PrescribedMotions:
+    """The motion driver for solids with prescribed motion: sets their poses at time t."""
+
+    def __init__(self, solid_configs):
+        self.motions = [PrescribedMotion(c.motion) for c in solid_configs]
+        self.moving = [m.moving for m in self.motions]
+
+    @property
+    def any_moving(self) -> bool:
+        return any(self.moving)
+
+    def advance(self, solids, t: float, every: bool = False) -> None:
+        """Poses and velocities of the moving solids (all of them with ``every``) at time t."""
+        for o, motion in enumerate(self.motions):
+            if motion.moving or every:
+                R, c = motion.pose(t)
+                v, w = motion.velocity(t)
+                solids.set_pose(o, R, c, v, w)
