@@ -337,7 +337,8 @@ def run_splishsplash(radius, shape, method, order, args):
     from taichi_tube.scene import initial_particles
     scene, _, level = build_scene(radius, shape, 2, args.dt, args.end_time, args.relax_steps)
     x0 = initial_particles(scene)[0]
-    cache = OUT / "splishsplash_cache" / f"{shape}_m{method}_o{order}_r{radius:g}_c{args.map_cell:g}_{args.sphere_mesh}"
+    # its map files are named by mesh, r, scale, resolution and inversion (SimulatorBase::initDensityMap)
+    cache = OUT / "splishsplash_cache" / (f"m{method}" + (f"_o{order}" if method == 3 else ""))
     cache.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, OMP_NUM_THREADS=str(args.threads))
     env["LD_PRELOAD"] = ":".join(p for p in (sps._preload(), os.environ.get("LD_PRELOAD", "")) if p)
