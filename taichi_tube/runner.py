@@ -1,8 +1,9 @@
 """A batch run: build the simulation, step to the end time, export frames, write the manifest.
 
 Outputs in ``outputs/<scene>/`` (or ``--out``): ``fluid.pvd`` + ``fluid_NNNNN.vtu`` (particles),
-``solid_<name>.pvd`` + frames (surfaces; one frame for a static solid), ``manifest.json``
-(resolved config, versions, phase timings, what was skipped, counters, status).
+``solid_<name>.pvd`` + frames (surfaces; one frame for a static solid), ``rigid_bodies.csv`` (with
+dynamic solids: per frame and body, solids/rigid.py CSV_COLUMNS), ``manifest.json`` (resolved
+config, versions, phase timings, what was skipped, counters, status).
 Nothing is written before the scene has validated and the solver is built.
 """
 import time
@@ -12,8 +13,10 @@ from pathlib import Path
 import numpy as np
 
 from taichi_tube import runtime
-from taichi_tube.io.vtk import OutputDirectory, write_manifest
+from taichi_tube.io.table import CsvTable
+from taichi_tube.io.vtk import RIGID_BODIES_CSV, OutputDirectory, write_manifest
 from taichi_tube.sim import Simulation
+from taichi_tube.solids.rigid import CSV_COLUMNS
 
 EXPORT_NAMES = {"velocity": "v", "density": "rho", "pressure": "pressure", "rho_b": "rho_b",
                 "grad_rho_b": "grad_rho_b"}
@@ -38,8 +41,9 @@ class _Exporter:
             self.extent = float(np.max(np.subtract(*sim.scene.domain_bounds()[::-1])))
             motions = sim.parts.motions
             moving = motions.moving if motions is not None else [False] * sim.parts.solids.num_solids
-            self.solids = [(out.mesh_series(f"solid_{c.name}"), moving[k])
+            self.solids = [(out.mesh_series(f"solid_{c.name}"), moving[k] or c.dynamic is not None)
                            for k, c in enumerate(sim.parts.solids.configs)]
+        self.bodies = CsvTable(out.path / RIGID_BODIES_CSV, CSV_COLUMNS) if sim.parts.rigid is not None else None
         self.frames = 0
 
     def write(self):
@@ -54,6 +58,8 @@ class _Exporter:
             for (writer, moving), (name, vertices, faces) in zip(self.solids, meshes):
                 if moving or self.frames == 0:
                     writer.write_frame(sim.time, vertices, faces)
+        if self.bodies is not None:
+            self.bodies.append(sim.parts.rigid.csv_rows(sim.time))
         self.frames += 1
 
 

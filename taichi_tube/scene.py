@@ -17,9 +17,13 @@ from taichi_tube.sph.particles import FluidParticles
 from taichi_tube.sph.viscosity import XSPH
 from taichi_tube.solids.animated import PrescribedMotions
 from taichi_tube.solids.coupling import Coupler
+from taichi_tube.solids.rigid import RigidBodies
 from taichi_tube.solids.solid_set import SolidSet
 
 MAX_NEIGHBORS = 96
+# Dynamic bodies test contact at surface points one particle diameter apart and rest this many
+# particle radii deep in what they touch (solids/contact.py: slop).
+CONTACT_SLOP = 0.05
 
 
 @dataclass
@@ -28,6 +32,7 @@ class Parts:
     grid: NeighborGrid
     solids: SolidSet
     motions: object              # PrescribedMotions, or None when every solid is static
+    rigid: object                # RigidBodies, or None when no solid is dynamic
     boundary: BoundaryMethod
     coupler: Coupler
     solver: DFSPH
@@ -90,9 +95,16 @@ def build(scene) -> Parts:
         skipped.append(f"fluid: {left_out} lattice points within one particle radius of a solid were not created")
     if solids.num_solids == 0:
         skipped.append("boundary: the scene has no solids")
+    rigid = None
+    if any(c.dynamic is not None for c in scene.solids):
+        rigid = RigidBodies(solids, scene.simulation.gravity, contact_spacing=scene.particle_diameter,
+                            contact_slop=CONTACT_SLOP * scene.simulation.particle_radius)
+    else:
+        skipped.append("rigid bodies: no solid is dynamic; fluid forces on solids are not collected each step")
     if not motions.any_moving:
         motions = None
-        skipped.append("solid motion: every solid is static, poses set once")
+        skipped.append("solid motion: no solid has a prescribed motion, poses set once"
+                       if rigid is not None else "solid motion: every solid is static, poses set once")
     visc = scene.simulation.viscosity
     viscosity = None
     if visc.method == "xsph" and visc.coefficient > 0:
@@ -101,4 +113,5 @@ def build(scene) -> Parts:
         skipped.append("viscosity: none")
     if not scene.simulation.solver.divergence_solver:
         skipped.append("divergence solver: disabled in the scene")
-    return Parts(particles, grid, solids, motions, boundary, Coupler(boundary, solids), solver, viscosity, skipped)
+    return Parts(particles, grid, solids, motions, rigid, boundary, Coupler(boundary, solids), solver, viscosity,
+                 skipped)

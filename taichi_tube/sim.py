@@ -8,10 +8,17 @@ One step (DESIGN.md "The data that flows through one step"):
   divergence divergence-free solve (warm-started)
   forces     gravity, viscosity
   pressure   constant-density solve (warm-started)
+  coupling   only with dynamic solids: the fluid's force and torque on each solid over this step
+             (solids/coupling.py), then the rigid bodies' step with them and gravity, contacts
+             included (solids/rigid.py), so they stand at t + dt when the particles get there
   advect     x += dt v, push particles found inside a solid back out
-  check      max speed (CFL step size for the next step) and non-finite values
-Forces on solids are summed (solids/coupling.py) only on request (:meth:`Simulation.solid_forces`):
-no solid moves in response to them yet.
+  check      max speed (CFL step size for the next step, the bodies' surfaces included) and
+             non-finite values
+The bodies' integration is the "solids advance" of DESIGN.md's order, done at the end of the step
+that measured their load instead of the start of the next: the same arithmetic (the fluid sees the
+bodies where last step's force moved them), with fluid and bodies at one time between steps, for
+the frames and the trajectory CSV. Without dynamic solids the forces on solids are summed only on
+request (:meth:`Simulation.solid_forces`).
 """
 import time
 from collections import defaultdict
@@ -63,6 +70,13 @@ class Simulation:
         if self.parts.viscosity is not None:
             self.parts.viscosity.apply()
 
+    def _couple(self, dt):
+        parts = self.parts
+        parts.coupler.collect()
+        n = parts.solids.num_solids
+        parts.rigid.receive_fluid_load(parts.solids.force.to_numpy()[:n], parts.solids.torque.to_numpy()[:n])
+        parts.rigid.advance(dt)
+
     def _advect(self, dt):
         self.integrator.advect(dt)
         self.counters["pushed_out"] += self.parts.boundary.push_out()
@@ -73,15 +87,15 @@ class Simulation:
         falling into it. The initial lattice is not at rest against a wall: a layer closer than the
         rest distance (about 1.75 r, gamma extends the wall h/factor into the fluid) starts
         compressed and the first step would turn that into velocities of metres per second; a layer
-        farther away falls and sloshes. Initial velocities are restored afterwards; the clock,
-        counters and warm-start values start afresh."""
+        farther away falls and sloshes. Dynamic bodies are held where they are configured. Initial
+        velocities are restored afterwards; the clock, counters and warm-start values start afresh."""
         if steps <= 0:
             return
         p = self.particles
         v0 = p.v.to_numpy()
         dt = self.scene.simulation.time_step.max
         for _ in range(steps):
-            self._one_step(dt)
+            self._one_step(dt, bodies_held=True)
             p.v.fill(0)
         p.v.from_numpy(v0)
         self.parts.solver.stiffness.fill(0)
@@ -100,7 +114,7 @@ class Simulation:
         self.dt = self._next_dt(speed)
         return dt
 
-    def _one_step(self, dt):
+    def _one_step(self, dt, bodies_held=False):
         parts = self.parts
         if parts.motions is not None:
             self._phase("solids", parts.motions.advance, parts.solids, self.time)
@@ -111,8 +125,12 @@ class Simulation:
             self.counters["divergence_iterations"] += self._phase("divergence", parts.solver.solve_divergence, dt)
         self._phase("forces", self._forces, dt)
         self.counters["pressure_iterations"] += self._phase("pressure", parts.solver.solve_density, dt)
+        if parts.rigid is not None and not bodies_held:
+            self._phase("coupling", self._couple, dt)
         self._phase("advect", self._advect, dt)
         speed, bad = self._phase("check", self.integrator.check)
+        if speed is not None and parts.rigid is not None:
+            speed = max(speed, parts.rigid.max_surface_speed())
         self.steps += 1
         self.time += dt
         if bad is not None:
@@ -145,6 +163,8 @@ class Simulation:
 
     def summary(self) -> dict:
         steps = max(self.steps, 1)
+        rigid = self.parts.rigid
+        bodies = {} if rigid is None else {"dynamic_bodies": len(rigid), "rigid_contacts_last_step": rigid.last_contacts}
         return {
             "steps": self.steps,
             "simulated_time_s": self.time,
@@ -153,4 +173,6 @@ class Simulation:
             "mean_pressure_iterations": self.counters["pressure_iterations"] / steps,
             "mean_divergence_iterations": self.counters["divergence_iterations"] / steps,
             "particles_near_boundary_last_step": int(self.parts.boundary.near_boundary[None]),
+            "particles_inside_solids_at_end": self.parts.boundary.count_inside(),
+            **bodies,
         }

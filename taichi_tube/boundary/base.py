@@ -50,6 +50,7 @@ class BoundaryMethod:
         self.contact_tri = ti.field(ti.i32, (n, MAX_CONTACTS))
         self.contact_bary = ti.Vector.field(3, real, (n, MAX_CONTACTS))
         self.pushed_out = ti.field(ti.i32, ())
+        self.inside = ti.field(ti.i32, ())               # particles found inside a solid (count_inside)
         self.near_boundary = ti.field(ti.i32, ())        # particles with some contact
         self.overflow = ti.field(ti.i32, ())             # contacts dropped for lack of slots
 
@@ -116,14 +117,37 @@ class BoundaryMethod:
         self._push_out(PUSH_OUT_DEPTH * self.p.particle_radius)
         return int(self.pushed_out[None])
 
+    @ti.func
+    def _inside(self, s):
+        """A SurfacePoint says its point is in the solid (a mesh gives no normal beyond its band)."""
+        return s.phi < 0.0 and s.normal.norm_sqr() > 0.0
+
     @ti.kernel
     def _push_out(self, depth: float):
         for i in range(self.p.n[None]):
             for o in range(self.solids.num_solids):
                 s = self.solids.query(o, self.p.x[i])
-                if s.phi < 0.0 and s.normal.norm_sqr() > 0.0:     # (a mesh gives no normal beyond its band)
+                if self._inside(s):
                     self.p.x[i] += (depth - s.phi) * s.normal
                     into_wall = (self.p.v[i] - s.velocity).dot(s.normal)
                     if into_wall < 0.0:
                         self.p.v[i] -= into_wall * s.normal
                     ti.atomic_add(self.pushed_out[None], 1)
+
+    def count_inside(self) -> int:
+        """Particles now inside some solid, on the far side of its surface (after a step's push-out:
+        those it could not move, e.g. beyond a mesh's band)."""
+        if self.solids.num_solids == 0:
+            return 0
+        self.inside[None] = 0
+        self._count_inside()
+        return int(self.inside[None])
+
+    @ti.kernel
+    def _count_inside(self):
+        for i in range(self.p.n[None]):
+            inside = 0
+            for o in range(self.solids.num_solids):
+                if self._inside(self.solids.query(o, self.p.x[i])):
+                    inside = 1
+            ti.atomic_add(self.inside[None], inside)

@@ -1,12 +1,13 @@
 """The analytic solids of ``solids:`` (a union on ``shape``), their shared base and their bounds.
 Each builds its ``taichi_tube.geometry.shapes`` shape in the configured pose; the mesh solid,
 which shares the base, is in mesh.py."""
-from typing import Literal, Optional
+from typing import ClassVar, Literal, Optional
 
 import numpy as np
 from pydantic import Field, model_validator
 
 from taichi_tube.config.base import ConfigModel, Direction, Extents, Name, Vec3, cross_field_error
+from taichi_tube.config.dynamic import DynamicConfig
 from taichi_tube.config.motion import MotionConfig
 from taichi_tube.geometry.transforms import rotation_matrix_xyz_deg
 
@@ -20,6 +21,34 @@ class SolidConfigBase(ConfigModel):
     name: Name
     container: bool = False                   # True: the fluid is inside the shape
     motion: Optional[MotionConfig] = None     # None: static
+    dynamic: Optional[DynamicConfig] = None   # a rigid body moved by gravity, the fluid and contacts
+    bounded: ClassVar[bool] = True            # False for half-spaces and infinite cylinders
+
+    @model_validator(mode="after")
+    def _dynamic_needs_a_body(self):
+        if self.dynamic is None:
+            return self
+        if not self.bounded:
+            raise cross_field_error(("dynamic", f"a {self.shape} is unbounded and has no finite mass; only bounded "
+                                                f"solids (sphere, box, capsule, torus, mesh) can be dynamic"))
+        if self.container:
+            raise cross_field_error(("dynamic", "a container (the fluid inside it) cannot be a dynamic body; "
+                                                "remove dynamic or set container: false"))
+        if self.motion is not None and self.motion.type != "static":
+            raise cross_field_error(("dynamic", f"the solid also has a prescribed motion ({self.motion.type}); "
+                                                f"give one of motion and dynamic"))
+        return self
+
+    def mass_properties(self):
+        """Volume, centre of mass and inertia per unit density in the configured pose
+        (solids/mass_properties.py)."""
+        from taichi_tube.solids import mass_properties
+        return mass_properties.of_config(self)
+
+    def body_density(self) -> float:
+        """The dynamic body's density [kg/m^3] (given, or its mass over its volume)."""
+        d = self.dynamic
+        return d.density if d.density is not None else d.mass / self.mass_properties().volume
 
     def build_shape(self, support_radius: float | None = None):
         """The analytic shape (``taichi_tube.geometry.shapes``) in its configured pose, Phi < 0
@@ -46,6 +75,7 @@ def _corners(lo, hi) -> np.ndarray:
 
 class PlaneSolidConfig(SolidConfigBase):
     shape: Literal["plane"]
+    bounded: ClassVar[bool] = False
     point: Vec3
     normal: Direction                         # points from the solid into the fluid
 
@@ -74,6 +104,7 @@ class SphereSolidConfig(SolidConfigBase):
 class CylinderSolidConfig(SolidConfigBase):
     """Infinite cylinder about the line through ``center`` along ``axis``."""
     shape: Literal["cylinder"]
+    bounded: ClassVar[bool] = False
     center: Vec3
     axis: Direction
     radius: float = Field(gt=0)

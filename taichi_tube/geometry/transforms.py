@@ -83,3 +83,50 @@ def transform_vertices(vertices, scale=1.0, rotation_deg=None, translation=None)
     if translation is not None:
         out = out + np.asarray(translation, dtype=np.float64)
     return np.ascontiguousarray(out)
+
+
+# ----------------------------------------------------------------------------- unit quaternions
+# q = (w, x, y, z) = (cos(a/2), sin(a/2) k) rotates by angle a about the unit axis k; q1 * q2
+# applies q2 first. The rigid-body integrator (solids/rigid.py) keeps orientations as these.
+
+def quaternion_multiply(q1, q2) -> np.ndarray:
+    """The Hamilton product q1 q2."""
+    w1, x1, y1, z1 = q1
+    w2, x2, y2, z2 = q2
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+def quaternion_axis_angle(axis, angle) -> np.ndarray:
+    """The unit quaternion of a rotation by ``angle`` (radians) about ``axis`` (any length > 0)."""
+    axis = np.asarray(axis, dtype=np.float64)
+    return np.concatenate([[np.cos(0.5 * angle)], np.sin(0.5 * angle) * axis / np.linalg.norm(axis)])
+
+
+def quaternion_to_matrix(q) -> np.ndarray:
+    """The rotation matrix of the unit quaternion q."""
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def quaternion_from_matrix(R) -> np.ndarray:
+    """A unit quaternion (w >= 0) of the rotation matrix R (Shepperd's method: the largest of
+    the four squared components is taken from the diagonal, the others from off-diagonals)."""
+    R = np.asarray(R, dtype=np.float64)
+    t = np.trace(R)
+    squares = np.array([1 + t, 1 + 2 * R[0, 0] - t, 1 + 2 * R[1, 1] - t, 1 + 2 * R[2, 2] - t])
+    k = int(np.argmax(squares))
+    s = np.sqrt(squares[k])
+    off = {0: (R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]),
+           1: (R[2, 1] - R[1, 2], R[0, 1] + R[1, 0], R[0, 2] + R[2, 0]),
+           2: (R[0, 2] - R[2, 0], R[0, 1] + R[1, 0], R[1, 2] + R[2, 1]),
+           3: (R[1, 0] - R[0, 1], R[0, 2] + R[2, 0], R[1, 2] + R[2, 1])}[k]
+    q = np.empty(4)
+    q[k] = 0.5 * s
+    others = [i for i in range(4) if i != k]
+    q[others] = 0.5 * np.asarray(off) / s
+    return q if q[0] >= 0 else -q

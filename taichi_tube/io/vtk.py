@@ -5,6 +5,7 @@ Files a run writes into its directory ``outputs/<scene>/``::
     <series>_00000.vtu ...   one frame each (fluid: a point cloud; solids: triangle surfaces)
     <series>.pvd             ParaView collection: every frame written so far, with its time
     manifest.json            resolved config, timings, what was skipped, package versions
+    rigid_bodies.csv         per frame, every dynamic body's state and fluid load (io/table.py)
 
 Every file is written atomically: to a hidden temp file in the same directory, then
 ``os.replace`` (no fsync: this protects against a crashed or interrupted process, not a power
@@ -32,11 +33,12 @@ import meshio
 import numpy as np
 
 MANIFEST_NAME = "manifest.json"
+RIGID_BODIES_CSV = "rigid_bodies.csv"
 FRAME_DIGITS = 5
 TEMP_SUFFIX = ".tmp"
 # files a run owns: frames, series indices, the manifest, and temp files left by a killed process
-RUN_FILE_PATTERN = re.compile(r"(.+_\d{%d}\.vtu|.+\.pvd|%s|\..+%s)" % (FRAME_DIGITS, re.escape(MANIFEST_NAME),
-                                                                       re.escape(TEMP_SUFFIX)))
+RUN_FILE_PATTERN = re.compile(r"(.+_\d{%d}\.vtu|.+\.pvd|%s|%s|\..+%s)" % (
+    FRAME_DIGITS, re.escape(MANIFEST_NAME), re.escape(RIGID_BODIES_CSV), re.escape(TEMP_SUFFIX)))
 _SERIES_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 
 
@@ -194,7 +196,7 @@ class OutputDirectory:
     """The run's output directory, created only by :meth:`start`.
 
     ``start`` on an existing directory removes the files a previous run left (names matching
-    :data:`RUN_FILE_PATTERN`: ``*_00000.vtu`` frames, ``*.pvd``, ``manifest.json``, hidden
+    :data:`RUN_FILE_PATTERN`: ``*_00000.vtu`` frames, ``*.pvd``, ``manifest.json``, ``rigid_bodies.csv``, hidden
     ``*.tmp`` files), so stale frames of a longer earlier run never mix with new ones; other
     files and sub-directories are kept.  With ``overwrite=False`` it raises FileExistsError
     instead of removing anything.
