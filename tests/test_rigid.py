@@ -215,3 +215,40 @@ fluid:
 solids:
   - {name: tank, shape: box, center: [0.2, 0.3, 0.2], half_extents: [0.2, 0.3, 0.2], container: true}
 """
+
+
+# ----------------------------------------------------------------------------- with fluid
+def test_run_writes_the_trajectory_csv_and_frames(tmp_path):
+    """The rigid-sphere scene, coarse and short: the CSV has one row per frame and body whose last
+    row is the body's final state; the sphere's surface frames load in meshio; the manifest reports
+    push-outs and particles inside solids."""
+    import json
+    from taichi_tube.__main__ import main
+    out = tmp_path / "run"
+    settings = ["simulation.particle_radius=0.025", "simulation.precision=f64", "simulation.relax_steps=20",
+                "output.fps=100"]
+    args = ["run", str(CONFIGS / "rigid_sphere_block.yaml"), "--steps", "40", "--out", str(out), "--no-progress"]
+    assert main(args + sum((["--set", s] for s in settings), [])) == 0
+    with open(out / "rigid_bodies.csv") as f:
+        rows = list(csv.reader(f))
+    assert tuple(rows[0]) == CSV_COLUMNS
+    manifest = json.loads((out / "manifest.json").read_text())
+    summary = manifest["config"]["summary"]
+    assert len(rows) - 1 == summary["frames"] and {r[1] for r in rows[1:]} == {"ball"}
+    values = np.array([[float(v) for k, v in enumerate(r) if k != 1] for r in rows[1:]])
+    assert np.all(np.isfinite(values))
+    times = values[:, 0]
+    assert np.all(np.diff(times) > 0) and times[0] == 0.0
+    assert values[0, 1:4] == pytest.approx([0.3, 0.6, 0.3])              # the configured centre
+    assert values[-1, 2] < 0.6 and values[-1, 9] < 0.0                      # it falls: y down, vy < 0
+    np.testing.assert_allclose(np.linalg.norm(values[:, 4:8], axis=1), 1.0, atol=1e-9)   # unit quaternions
+    assert summary["pushed_out_particles"] >= 0 and summary["particles_inside_solids_at_end"] == 0
+    assert summary["dynamic_bodies"] == 1
+    ball_frames = sorted(out.glob("solid_ball_*.vtu"))
+    assert len(ball_frames) == summary["frames"]                           # a dynamic solid is exported every frame
+    first, last = (meshio.read(p).points for p in (ball_frames[0], ball_frames[-1]))
+    assert (last - first)[:, 1].mean() == pytest.approx(values[-1, 2] - 0.6, abs=1e-6)
+    assert len(list(out.glob("solid_tank_*.vtu"))) == 1
+
+
+CONFIGS = __import__("pathlib").Path(__file__).resolve().parents[1] / "configs"

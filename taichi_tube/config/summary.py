@@ -16,6 +16,13 @@ def _describe_motion(motion) -> str:
     return f"keyframes ({len(motion.keys)} keys, {motion.keys[0].time}..{motion.keys[-1].time} s)"
 
 
+def _describe_dynamic(solid) -> str:
+    d = solid.dynamic
+    mass = solid.body_density() * solid.mass_properties().volume
+    return (f"dynamic: density {solid.body_density():.4g} kg/m^3, mass {mass:.4g} kg, restitution {d.restitution:g}, "
+            f"friction {d.friction:g}")
+
+
 def _describe_shape(solid) -> str:
     if solid.shape != "mesh":
         return solid.shape
@@ -43,7 +50,7 @@ def validate(path, overrides: list[str] | None = None) -> str:
         lines.append(f"  fluid.particles: {len(s.fluid.particles)} single particles")
     for s_ in s.solids:
         lines.append(f"  solid {s_.name!r}: {_describe_shape(s_)}{' (container)' if s_.container else ''}, "
-                     f"{_describe_motion(s_.motion)}")
+                     f"{_describe_dynamic(s_) if s_.dynamic is not None else _describe_motion(s_.motion)}")
     b = s.boundary
     lines.append(f"  boundary: {b.method}, order {b.order}, curvature threshold {b.curvature_threshold:g}")
     fields = ", ".join(s.output.fields) or "none"
