@@ -79,6 +79,9 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
     next_frame = 0.0
     for line in sim.skipped:
         log(f"skipped: {line}")
+    warnings = scene.warnings()
+    for line in warnings:
+        log(f"warning: {line}")
 
     bar = _progress(progress, end if steps is None else steps, steps is not None)
     status = "completed"
@@ -107,7 +110,7 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
         wall = time.perf_counter() - wall
         summary = sim.summary()
         summary.update(status=status, frames=exporter.frames, build_s=build_seconds, wall_s=wall,
-                       ms_per_step=1e3 * wall / max(sim.steps, 1))
+                       ms_per_step=1e3 * wall / max(sim.steps, 1), warnings=warnings)
         timings = {name: round(seconds, 6) for name, seconds in sorted(sim.timings.items())}
         write_manifest(out.path, dict(scene.resolved_dict(), summary=summary), timings, sim.skipped)
     log(f"{status}: {sim.steps} steps, {exporter.frames} frames, {summary['ms_per_step']:.1f} ms/step, "

@@ -98,7 +98,8 @@ def build(scene) -> Parts:
     rigid = None
     if any(c.dynamic is not None for c in scene.solids):
         rigid = RigidBodies(solids, scene.simulation.gravity, contact_spacing=scene.particle_diameter,
-                            contact_slop=CONTACT_SLOP * scene.simulation.particle_radius)
+                            contact_slop=CONTACT_SLOP * scene.simulation.particle_radius,
+                            fluid_density=scene.fluid.density0)
     else:
         skipped.append("rigid bodies: no solid is dynamic; fluid forces on solids are not collected each step")
     if not motions.any_moving:

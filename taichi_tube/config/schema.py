@@ -224,6 +224,14 @@ class Scene(ConfigModel):
             return ts.max
         return float(np.clip(ts.cfl * self.particle_diameter / v, ts.min, ts.max))
 
+    def warnings(self) -> list[str]:
+        """What is valid but outside the measured range: dynamic bodies whose density ratio to the
+        fluid the coupling is not known to be stable at (config/dynamic.py)."""
+        from taichi_tube.config.dynamic import coupling_warning
+        found = [coupling_warning(s.name, s.body_density() / self.fluid.density0, s.dynamic.added_mass_coefficient)
+                 for s in self.solids if s.dynamic is not None]
+        return [w for w in found if w is not None]
+
     def resolved_dict(self) -> dict:
         """The config with defaults filled in, plus derived values: JSON-serialisable, for the
         run manifest."""

@@ -55,4 +55,5 @@ def validate(path, overrides: list[str] | None = None) -> str:
     lines.append(f"  boundary: {b.method}, order {b.order}, curvature threshold {b.curvature_threshold:g}")
     fields = ", ".join(s.output.fields) or "none"
     lines.append(f"  output: {s.output_directory} at {s.output.fps:g} fps, fields {fields}")
+    lines += [f"  warning: {w}" for w in s.warnings()]
     return "\n".join(lines)

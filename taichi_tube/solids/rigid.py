@@ -7,11 +7,22 @@ angular momentum L, and the unit quaternion q of the body's principal frame (x_w
 solid set's pose follows: R = R(q) P^T, c = x - R x_b,com, so R = I, c = 0 as configured.
 
 One step of size dt (symplectic Euler, the fluid particles' scheme too):
-  kick   v += dt (g + F / m),  L += dt tau       F, tau: the fluid's force and torque about x
-                                                 over the last step (Coupler), as SPlisHSPlasH
-                                                 hands boundary forces to its rigid bodies
+  kick   v += dt G / m,  L += dt T               G = m g + F, T = tau: F, tau the fluid's force and
+                                                 torque about x over the last step (Coupler), as
+                                                 SPlisHSPlasH hands boundary forces to its bodies
   drift  x += dt v,  q <- the torque-free flow of the body over dt
   contact                                        solids/contact.py: impulses, position correction
+
+Added-mass stabilisation. With the fluid's load one step old, a body accelerating by a feels the
+fluid it sets moving one step late, about -M a for added mass M, and the step-to-step error grows
+by M / m: a submerged sphere (M = rho0 V / 2) of density ratio 0.1 shot out of the water at 5 m/s
+within 0.05 s (measured, tools/floating.py notes). The body is therefore integrated as if m_a =
+C rho0 V heavier, with m_a times its last acceleration added back (an artificial added mass):
+(m + m_a) a_n+1 = G_n + m_a a_n, i.e. G and T are relaxed, G_eff <- w G + (1 - w) G_eff with
+w = m / (m + m_a) (the same w for the torque: an added inertia in the same proportion). The error
+then grows by (m_a - M) / (m + m_a), below 1 for m_a > (M - m) / 2; a steady load, a steady
+acceleration (free fall) and every equilibrium are unchanged, and m_a cancels from the converged
+motion, (m + M) a = F + m g. C = dynamic.added_mass_coefficient, 0 for the plain weak coupling.
 The torque-free rotation is the splitting of Dullweber, Leimkuhler and McLachlan (1997): the
 kinetic energy sum_i Pi_i^2 / (2 I_i) (Pi = R(q)^T L in the principal frame) is split per axis,
 each part a rotation about one principal axis by dt Pi_i / I_i, composed symmetrically
@@ -39,10 +50,10 @@ def principal_frame(inertia):
 
 class RigidBodies:
     """The dynamic solids of a SolidSet. ``contact_spacing``: distance between the surface points
-    tested for contact (solids/contact.py); ``resting_speed``: approach speeds below it do not
-    bounce."""
+    tested for contact, ``contact_slop``: the depth a resting contact keeps (solids/contact.py);
+    ``fluid_density``: rho0 of the added-mass stabilisation."""
 
-    def __init__(self, solids, gravity, contact_spacing: float, contact_slop: float):
+    def __init__(self, solids, gravity, contact_spacing: float, contact_slop: float, fluid_density: float = 1000.0):
         self.solids = solids
         configs = solids.configs
         self.index = [o for o, c in enumerate(configs) if c.dynamic is not None]
@@ -56,6 +67,7 @@ class RigidBodies:
         self.x, self.v, self.L = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
         self.q = np.zeros((n, 4))                 # principal frame -> world
         self.force, self.torque = np.zeros((n, 3)), np.zeros((n, 3))   # the fluid's, torque about x
+        self.relaxation = np.ones(n)              # w = m / (m + m_a)
         self.restitution = np.zeros(n)
         self.friction = np.zeros(n)
         for k, o in enumerate(self.index):
@@ -71,6 +83,10 @@ class RigidBodies:
             self.L[k] = self.inertia_world(k) @ np.asarray(config.dynamic.angular_velocity, dtype=np.float64)
             self.restitution[k] = config.dynamic.restitution
             self.friction[k] = config.dynamic.friction
+            added = config.dynamic.added_mass_coefficient * fluid_density * props.volume
+            self.relaxation[k] = self.mass[k] / (self.mass[k] + added)
+        self.load = self.mass[:, None] * self.gravity         # G_eff, T_eff: the relaxed load
+        self.load_torque = np.zeros((n, 3))
         self.contacts = RigidContacts(solids, self.index, contact_spacing, contact_slop)
         self.last_contacts = 0
         self.set_poses()
@@ -127,9 +143,12 @@ class RigidBodies:
             self.torque[k] = torque_about_c[o] + np.cross(c - self.x[k], force[o])
 
     def advance(self, dt: float) -> None:
-        """One step: kick with gravity and the fluid's last load, drift, contacts, poses."""
-        self.v += dt * (self.gravity + self.force / self.mass[:, None])
-        self.L += dt * self.torque
+        """One step: kick with gravity and the fluid's last load (relaxed), drift, contacts, poses."""
+        w = self.relaxation[:, None]
+        self.load = w * (self.mass[:, None] * self.gravity + self.force) + (1.0 - w) * self.load
+        self.load_torque = w * self.torque + (1.0 - w) * self.load_torque
+        self.v += dt * self.load / self.mass[:, None]
+        self.L += dt * self.load_torque
         self.x += dt * self.v
         for k in range(len(self)):
             self.q[k] = self._free_rotation(k, dt)
