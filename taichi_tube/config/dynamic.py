@@ -7,9 +7,10 @@ approach speeds above a resting threshold) and Coulomb ``friction``. Two dynamic
 use the smaller restitution and the geometric mean of their friction coefficients.
 
 ``added_mass_coefficient`` C stabilises the explicit (weak) fluid coupling of light bodies: the
-body is integrated as if C rho0 V heavier, with that mass times its last acceleration added back
-(solids/rigid.py), which leaves equilibria and steady accelerations unchanged. 0 is the plain weak
-coupling of SPlisHSPlasH, unstable for a submerged body lighter than about its added mass.
+body is integrated as if C times the fluid mass it displaces heavier, with that mass times its last
+acceleration added back (solids/rigid.py), which leaves equilibria and steady accelerations
+unchanged. 0 is the plain weak coupling of SPlisHSPlasH, unstable for a submerged body lighter
+than about its added mass.
 """
 from typing import Optional
 
@@ -25,7 +26,7 @@ class DynamicConfig(ConfigModel):
     angular_velocity: Vec3 = ZERO3                      # initial angular velocity [rad/s], world frame
     restitution: float = Field(0.3, ge=0, le=1)
     friction: float = Field(0.4, ge=0)
-    added_mass_coefficient: float = Field(0.5, ge=0)    # C in C rho0 V (a sphere's added mass: 0.5)
+    added_mass_coefficient: float = Field(0.5, ge=0)    # C, of the fluid displaced (a sphere's added mass: 0.5)
 
     @model_validator(mode="after")
     def _one_mass(self):

@@ -15,14 +15,19 @@ One step of size dt (symplectic Euler, the fluid particles' scheme too):
 
 Added-mass stabilisation. With the fluid's load one step old, a body accelerating by a feels the
 fluid it sets moving one step late, about -M a for added mass M, and the step-to-step error grows
-by M / m: a submerged sphere (M = rho0 V / 2) of density ratio 0.1 shot out of the water at 5 m/s
-within 0.05 s (measured, tools/floating.py notes). The body is therefore integrated as if m_a =
-C rho0 V heavier, with m_a times its last acceleration added back (an artificial added mass):
-(m + m_a) a_n+1 = G_n + m_a a_n, i.e. G and T are relaxed, G_eff <- w G + (1 - w) G_eff with
-w = m / (m + m_a) (the same w for the torque: an added inertia in the same proportion). The error
-then grows by (m_a - M) / (m + m_a), below 1 for m_a > (M - m) / 2; a steady load, a steady
-acceleration (free fall) and every equilibrium are unchanged, and m_a cancels from the converged
-motion, (m + M) a = F + m g. C = dynamic.added_mass_coefficient, 0 for the plain weak coupling.
+by M / m: a submerged sphere (M = rho0 V / 2) of density ratio 0.1 shot out of the water at 15 m/s
+(tools/rigid_stability.py). The body is therefore integrated as if m_a heavier, with m_a times its
+last acceleration added back (an artificial added mass): (m + m_a) a_n+1 = G_n + m_a a_n, i.e. G
+and T are relaxed, G_eff <- w G + (1 - w) G_eff with w = m / (m + m_a) (the same w for the torque:
+an added inertia in the same proportion). The error then grows by (m_a - M) / (m + m_a), below 1
+for m_a > (M - m) / 2; steady loads, steady accelerations (free fall) and equilibria are unchanged.
+But the relaxation delays every force by about dt m_a / m, a hydrostatic spring's too, which makes
+a light floating body oscillate (a floating box of ratio 0.01 with m_a = rho0 V / 2: 11 m/s): m_a
+must follow the fluid actually moved. So m_a = C times the fluid mass the body displaces, read from
+Archimedes: the fluid's force against gravity over g, between 0 and rho0 V (in air 0, submerged
+C rho0 V, a floating body C m), held at its largest over the last DISPLACED_HOLD s or so (it decays
+by exp(-dt / DISPLACED_HOLD) per step): read from one step's force, a body oscillating against
+the fluid would lower its own m_a every half swing (a submerged sphere of ratio 0.02: 185 m/s). C = dynamic.added_mass_coefficient, 0 for the plain weak coupling.
 The torque-free rotation is the splitting of Dullweber, Leimkuhler and McLachlan (1997): the
 kinetic energy sum_i Pi_i^2 / (2 I_i) (Pi = R(q)^T L in the principal frame) is split per axis,
 each part a rotation about one principal axis by dt Pi_i / I_i, composed symmetrically
@@ -35,6 +40,7 @@ from taichi_tube.geometry.transforms import (quaternion_axis_angle, quaternion_f
                                              quaternion_to_matrix)
 from taichi_tube.solids.contact import RigidContacts
 
+DISPLACED_HOLD = 0.1      # s, the decay time of the displaced fluid mass held for m_a
 _SPLIT = ((0, 0.5), (1, 0.5), (2, 1.0), (1, 0.5), (0, 0.5))      # (principal axis, fraction of dt)
 CSV_COLUMNS = ("time", "body", "x", "y", "z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy", "wz",
                "fx", "fy", "fz", "tx", "ty", "tz")
@@ -67,7 +73,9 @@ class RigidBodies:
         self.x, self.v, self.L = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
         self.q = np.zeros((n, 4))                 # principal frame -> world
         self.force, self.torque = np.zeros((n, 3)), np.zeros((n, 3))   # the fluid's, torque about x
-        self.relaxation = np.ones(n)              # w = m / (m + m_a)
+        self.added_mass_coefficient = np.zeros(n)      # C
+        self.displaceable = np.zeros(n)                # rho0 V: the most fluid a body can displace [kg]
+        self.displaced = np.zeros(n)                   # held estimate of the fluid displaced [kg]
         self.restitution = np.zeros(n)
         self.friction = np.zeros(n)
         for k, o in enumerate(self.index):
@@ -83,8 +91,8 @@ class RigidBodies:
             self.L[k] = self.inertia_world(k) @ np.asarray(config.dynamic.angular_velocity, dtype=np.float64)
             self.restitution[k] = config.dynamic.restitution
             self.friction[k] = config.dynamic.friction
-            added = config.dynamic.added_mass_coefficient * fluid_density * props.volume
-            self.relaxation[k] = self.mass[k] / (self.mass[k] + added)
+            self.added_mass_coefficient[k] = config.dynamic.added_mass_coefficient
+            self.displaceable[k] = fluid_density * props.volume
         self.load = self.mass[:, None] * self.gravity         # G_eff, T_eff: the relaxed load
         self.load_torque = np.zeros((n, 3))
         self.contacts = RigidContacts(solids, self.index, contact_spacing, contact_slop)
@@ -144,7 +152,7 @@ class RigidBodies:
 
     def advance(self, dt: float) -> None:
         """One step: kick with gravity and the fluid's last load (relaxed), drift, contacts, poses."""
-        w = self.relaxation[:, None]
+        w = self.relaxation(dt)[:, None]
         self.load = w * (self.mass[:, None] * self.gravity + self.force) + (1.0 - w) * self.load
         self.load_torque = w * self.torque + (1.0 - w) * self.load_torque
         self.v += dt * self.load / self.mass[:, None]
@@ -158,6 +166,16 @@ class RigidBodies:
         if contacts:
             self.contacts.resolve(self, contacts, dt)
             self.set_poses()
+
+    def relaxation(self, dt) -> np.ndarray:
+        """w = m / (m + m_a) per body, m_a = C times the fluid mass displaced (Archimedes, held)."""
+        g = np.linalg.norm(self.gravity)
+        if g == 0.0:
+            now = self.displaceable
+        else:
+            now = np.clip(self.force @ (-self.gravity / g) / g, 0.0, self.displaceable)
+        self.displaced = np.maximum(now, np.exp(-dt / DISPLACED_HOLD) * self.displaced)
+        return self.mass / (self.mass + self.added_mass_coefficient * self.displaced)
 
     def _free_rotation(self, k, dt) -> np.ndarray:
         q, L, moments = self.q[k], self.L[k], self.moments[k]
