@@ -73,10 +73,10 @@ class Simulation:
     def relax(self, steps: int) -> None:
         """Settle the initial state before t = 0: ``steps`` steps at the maximum step size, each
         followed by v *= RELAX_DAMPING, so the fluid creeps into hydrostatic balance instead of
-        falling into it. The initial lattice is not at rest against a wall: a lattice layer rests
-        about 1.35 r from a wall (boundary.wall_offset 0.5; a disordered fluid packs closer, about
-        r), the blocks start 2r from their faces, and a lattice is looser than the fluid it becomes,
-        so the fluid must sink into place. (Setting v = 0 after each step caps that at g dt per step:
+        falling into it. The initial lattice is not at rest against a wall: the blocks start 2r
+        from their faces, a lattice layer rests about 1.1 r from a wall (boundary.wall_offset 0.8;
+        the settled fluid's first layer about 0.7 r), and a lattice is looser than the fluid it
+        becomes, so the fluid must sink into place. (Setting v = 0 after each step caps that at g dt per step:
         too slow for a 300-step settling.) Initial velocities are restored afterwards; the clock,
         counters and warm-start values start afresh."""
         if steps <= 0:

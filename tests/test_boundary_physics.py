@@ -14,9 +14,10 @@ Forces are averaged (weighted by dt) over (WINDOW_FROM, END_TIME]: with wall_off
 on a submerged sphere creeps up by 15 % over the first 0.9 s after settling; after that its
 0.25 s means scatter by about 5 % and 1 s means by about 1 %.
 
-The buoyancy bounds assert the physics (rho0 g V), not today's model: with today's default
-boundary.wall_offset = 0 the fluid's edge sits 0.65 r off a sphere (rho0 g V x1.44) and the
-buoyancy and split tests fail; with wall_offset 0.8 every test here passes. tools/mutations.py
+The buoyancy bounds assert the physics (rho0 g V), not a model's number: with
+boundary.wall_offset = 0 (SPlisHSPlasH's wall) the fluid's edge sits 0.65 r off a sphere
+(rho0 g V x1.44) and the buoyancy and split tests fail, with 0.5 they fail too (x1.12); with the
+default 0.8 every test here passes. tools/mutations.py
 runs these tests against wrong models: each test fails under at least one (its docstring says which).
 """
 import numpy as np

@@ -120,9 +120,10 @@ class BoundaryConfig(ConfigModel):
     factor: float = Field(5.0, gt=0)                  # gamma(s) = 1 - factor s / h (DESIGN.md)
     # Where gamma's ramp (width h/factor) sits, shifted into the solid by wall_offset * h/factor
     # (boundary/tube.py: shrunk_surface): 0 all in the fluid beyond the surface (SPlisHSPlasH 2.19: the solid
-    # acts 0.8 r larger, buoyancy +13 % at r = 7.5 mm); 0.5 centred on the surface: particles rest about r from
-    # a wall, buoyancy within 3 % at r = 7.5 mm (tools/buoyancy.py); 1 all inside the solid (too soft a wall).
-    wall_offset: float = Field(0.5, ge=0, le=2)
+    # acts about 0.8 r larger, buoyancy +13 % at r = 7.5 mm, +44 % at R = 5 r); 0.8: buoyancy within 2 % at
+    # R = 13 r and 1 % at R = 5 r, first layer about 0.7 r from a wall (tools/buoyancy.py,
+    # tests/test_boundary_physics.py); 1: all inside the solid, too soft a wall (particles pushed out).
+    wall_offset: float = Field(0.8, ge=0, le=2)
 
 
 OutputField = Literal["velocity", "density", "pressure", "rho_b", "grad_rho_b"]
