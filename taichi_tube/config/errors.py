@@ -8,7 +8,7 @@ import typing
 from typing import Annotated, Literal, Union
 
 import yaml
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel, Tag, ValidationError
 
 from taichi_tube.config.key_paths import format_key_path
 from taichi_tube.config.schema import Scene
@@ -58,7 +58,12 @@ def _unwrap(tp):
 
 
 def _union_tags(tp) -> dict:
-    """Tag -> member model of a discriminated union type ({} for any other type)."""
+    """Tag -> member of a discriminated union type: its models by their Literal key, or the members
+    tagged with pydantic's Tag (a callable discriminator); {} for any other type."""
+    tagged = {meta.tag: arg for arg in typing.get_args(tp) if typing.get_origin(arg) is Annotated
+              for meta in arg.__metadata__ if isinstance(meta, Tag)}
+    if tagged:
+        return tagged
     members = [m for m in typing.get_args(tp) if isinstance(m, type) and issubclass(m, BaseModel)]
     if typing.get_origin(tp) not in (Union, types.UnionType) or not members:
         return {}

@@ -8,6 +8,7 @@ from pydantic import Field, PrivateAttr, ValidationInfo, field_validator, model_
 
 from taichi_tube.config.base import (ZERO3, ConfigModel, Extents, Scale, SegmentPair, Segments, Vec3,
                                      cross_field_error)
+from taichi_tube.config.deformation import is_sequence
 from taichi_tube.config.solids import SolidConfigBase, TorusRadiiConfig
 from taichi_tube.geometry.transforms import transform_vertices
 
@@ -82,11 +83,13 @@ class _Loaded:
 
 
 class MeshSolidConfig(SolidConfigBase):
-    """A triangle mesh: ``file`` (OBJ/STL/PLY; relative to the scene file's folder) or
-    ``procedural``, placed by x -> R(rotation_deg) (scale * x) + translation.  It must be
-    closed, manifold and outward-wound (``repair: true`` lets taichi_tube.io.meshes fix what it
-    can); it is loaded and checked when the scene validates.  No analytic shape: use
-    :meth:`load` for (vertices, faces)."""
+    """A triangle mesh: ``file`` (OBJ/STL/PLY; relative to the scene file's folder),
+    ``procedural``, or the frames of ``deformation: {sequence: ...}``, placed by
+    x -> R(rotation_deg) (scale * x) + translation.  It must be closed, manifold and outward-wound
+    (``repair: true`` lets taichi_tube.io.meshes fix what it can); it is loaded and checked when the
+    scene validates.  No analytic shape: use :meth:`load` for (vertices, faces).  A ``deformation``
+    (config/deformation.py) that is static is baked into that mesh; one that changes in time
+    (:attr:`deforms`) gives vertices and velocities at time t through :meth:`deformation_model`."""
     shape: Literal["mesh"]
     file: Optional[Path] = None
     procedural: Optional[ProceduralMeshConfig] = None
@@ -102,6 +105,7 @@ class MeshSolidConfig(SolidConfigBase):
     smooth_distance: bool = True
     cache: bool = True                                # static-mesh grids cached on disk (mesh hash, spacing, h)
     _mesh: _Loaded = PrivateAttr(default_factory=_Loaded)
+    _deformation: _Loaded = PrivateAttr(default_factory=_Loaded)
 
     @field_validator("file")
     @classmethod
@@ -120,31 +124,66 @@ class MeshSolidConfig(SolidConfigBase):
     @model_validator(mode="after")
     def _load_mesh(self):
         from taichi_tube.io.meshes import MeshError
-        if (self.file is None) == (self.procedural is None):
-            raise cross_field_error(("file" if self.file is None else "procedural",
-                                     "give exactly one of file: path/to/mesh.obj and procedural: {kind: icosphere, "
-                                     "radius: 0.5}" + (" (both are set)" if self.file is not None else "")))
+        from taichi_tube.solids.deformation import DeformationError
+        sources = [k for k in ("file", "procedural") if getattr(self, k) is not None]
+        sources += ["deformation.sequence"] if is_sequence(self.deformation) else []
+        if len(sources) != 1:
+            raise cross_field_error((sources[-1] if sources else "file",
+                                     "give exactly one of file: path/to/mesh.obj, procedural: {kind: icosphere, "
+                                     "radius: 0.5} and deformation: {sequence: {files: ..., fps: ...}}"
+                                     + (f" ({' and '.join(sources)} are set)" if sources else "")))
         try:
             self.load()
         except MeshError as e:
-            raise cross_field_error(("file" if self.file is not None else "procedural", str(e)))
+            raise cross_field_error(("deformation.sequence.files" if sources[0] == "deformation.sequence"
+                                     else sources[0], str(e)))
+        except DeformationError as e:
+            raise cross_field_error(*e.problems)
         return self
 
     def load(self) -> tuple[np.ndarray, np.ndarray]:
         """The placed mesh: (vertices float64 (V, 3), faces int32 (F, 3)), read-only arrays,
-        loaded once per validated config (a model_copy(update=...) keeps it: validate anew)."""
+        loaded once per validated config (a model_copy(update=...) keeps it: validate anew).  A static
+        deformation is baked in; a deforming mesh gives its rest shape (a sequence: its first frame)."""
         if self._mesh.value is None:
             from taichi_tube.io import meshes
+            from taichi_tube.solids import mesh_sequence
+            from taichi_tube.solids.deformation import ProceduralDeformation
+            model = None
             if self.file is not None:
                 vertices, faces = meshes.load_mesh(self.file, self.scale, self.rotation_deg, self.translation,
                                                    repair=self.repair)
-            else:
+            elif self.procedural is not None:
                 local, faces = self.procedural.build()
                 vertices = transform_vertices(local, self.scale, self.rotation_deg, self.translation)
+            else:
+                sequence = self.deformation.sequence
+                frames, faces = mesh_sequence.load_frames(mesh_sequence.frame_files(sequence.files), self.scale,
+                                                          self.rotation_deg, self.translation, repair=self.repair)
+                model = mesh_sequence.MeshSequence(frames, sequence.fps, sequence.loop)
+                vertices = frames[0].copy()
+            if self.deformation is not None and model is None:
+                model = ProceduralDeformation(self.deformation, vertices, faces)
+                if model.static:
+                    vertices = model.at(0.0)[0]
+                    meshes.check_mesh(vertices, faces, source="the statically deformed mesh")
+                    model = None
             vertices.setflags(write=False)
             faces.setflags(write=False)
             self._mesh.value = (vertices, faces)
+            self._deformation.value = model
         return self._mesh.value
+
+    def deformation_model(self):
+        """What gives the deforming mesh's body-frame (vertices, velocities) at time t (``at(t)``) and the
+        box it occupies over a run (``box(end_time)``): solids/deformation.py ProceduralDeformation or
+        solids/mesh_sequence.py MeshSequence; None unless :attr:`deforms`."""
+        self.load()
+        return self._deformation.value
+
+    def deformation_box(self, end_time: float) -> tuple[np.ndarray, np.ndarray]:
+        """The body-frame box a deforming mesh occupies over [0, end_time]."""
+        return self.deformation_model().box(end_time)
 
     def build_shape(self, support_radius: float | None = None):
         raise TypeError(f"solid {self.name!r} is a mesh and has no analytic shape; use its load() for "
@@ -155,5 +194,9 @@ class MeshSolidConfig(SolidConfigBase):
         return vertices.min(axis=0), vertices.max(axis=0)
 
     def in_solid(self, points):
+        """In the mesh as it stands at t = 0."""
         from taichi_tube.io.meshes import contains
-        return contains(*self.load(), points) != self.container
+        vertices, faces = self.load()
+        if self.deforms:
+            vertices = self.deformation_model().at(0.0)[0]
+        return contains(vertices, faces, points) != self.container

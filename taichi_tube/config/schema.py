@@ -199,13 +199,15 @@ class Scene(ConfigModel):
 
     def domain_bounds(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """simulation.domain, or derived: the box around the fluid and every solid (unbounded
-        solids: their surface part nearest the fluid), padded by max(2 h, 10% of its largest
-        extent).  Set simulation.domain when the fluid will travel farther than that."""
+        solids: their surface part nearest the fluid; deforming meshes: the box they occupy until
+        end_time), padded by max(2 h, 10% of its largest extent).  Set simulation.domain when the fluid
+        will travel farther than that."""
         d = self.simulation.domain
         if d is not None:
             return d.min, d.max
         flo, fhi = self._fluid_box()
         boxes = [(flo, fhi)] + [s.bounds(flo, fhi) for s in self.solids]
+        boxes += [s.deformation_box(self.simulation.end_time) for s in self.solids if s.deforms]
         lo = np.min([b[0] for b in boxes], axis=0)
         hi = np.max([b[1] for b in boxes], axis=0)
         pad = max(2.0 * self.support_radius, 0.1 * float(np.max(hi - lo)))

@@ -7,6 +7,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from taichi_tube.config.base import ConfigModel, Direction, Extents, Name, Vec3, cross_field_error
+from taichi_tube.config.deformation import DeformationConfig, is_static
 from taichi_tube.config.dynamic import DynamicConfig
 from taichi_tube.config.motion import MotionConfig
 from taichi_tube.geometry.transforms import rotation_matrix_xyz_deg
@@ -22,6 +23,7 @@ class SolidConfigBase(ConfigModel):
     container: bool = False                   # True: the fluid is inside the shape
     motion: Optional[MotionConfig] = None     # None: static
     dynamic: Optional[DynamicConfig] = None   # a rigid body moved by gravity, the fluid and contacts
+    deformation: Optional[DeformationConfig] = None   # mesh solids: shape change in the body frame
     bounded: ClassVar[bool] = True            # False for half-spaces and infinite cylinders
 
     @model_validator(mode="after")
@@ -38,6 +40,23 @@ class SolidConfigBase(ConfigModel):
             raise cross_field_error(("dynamic", f"the solid also has a prescribed motion ({self.motion.type}); "
                                                 f"give one of motion and dynamic"))
         return self
+
+    @model_validator(mode="after")
+    def _deformation_needs_a_mesh(self):
+        if self.deformation is None:
+            return self
+        if self.shape != "mesh":
+            raise cross_field_error(("deformation", f"only mesh solids deform; make the {self.shape} a procedural "
+                                                    f"mesh (shape: mesh, procedural: {{kind: ...}}) to deform it"))
+        if self.dynamic is not None:
+            raise cross_field_error(("deformation", "a dynamic body is rigid (its mass properties are those of its "
+                                                    "mesh); give one of deformation and dynamic"))
+        return self
+
+    @property
+    def deforms(self) -> bool:
+        """The shape changes in time (a mesh with a deformation that is not static)."""
+        return self.deformation is not None and not is_static(self.deformation)
 
     def mass_properties(self):
         """Volume, centre of mass and inertia per unit density in the configured pose
