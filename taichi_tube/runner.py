@@ -115,6 +115,9 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
         write_manifest(out.path, dict(scene.resolved_dict(), summary=summary), timings, sim.skipped)
     log(f"{status}: {sim.steps} steps, {exporter.frames} frames, {summary['ms_per_step']:.1f} ms/step, "
         f"{summary['pushed_out_particles']} particles pushed out of solids -> {out.path}")
+    if sim.parts.deforming is not None:
+        for line in sim.parts.deforming.log_lines():
+            log(line)
     return RunResult(out.path, exporter.frames, status, summary)
 
 

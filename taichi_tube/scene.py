@@ -17,6 +17,7 @@ from taichi_tube.sph.particles import FluidParticles
 from taichi_tube.sph.viscosity import XSPH
 from taichi_tube.solids.animated import PrescribedMotions
 from taichi_tube.solids.coupling import Coupler
+from taichi_tube.solids.deforming_meshes import DeformingMeshes
 from taichi_tube.solids.rigid import RigidBodies
 from taichi_tube.solids.solid_set import SolidSet
 
@@ -33,6 +34,7 @@ class Parts:
     solids: SolidSet
     motions: object              # PrescribedMotions, or None when every solid is static
     rigid: object                # RigidBodies, or None when no solid is dynamic
+    deforming: object            # DeformingMeshes, or None when no solid deforms
     boundary: BoundaryMethod
     coupler: Coupler
     solver: DFSPH
@@ -85,7 +87,8 @@ def build(scene) -> Parts:
     grid = NeighborGrid(lo, hi, h, len(x), max_neighbors=MAX_NEIGHBORS)
     b = scene.boundary
     solids = SolidSet(scene.solids, h, evaluate=tube.tube_func(b.order, float(b.factor), float(b.curvature_threshold),
-                                                                  float(b.wall_offset)), factor=b.factor)
+                                                                  float(b.wall_offset)), factor=b.factor,
+                      end_time=scene.simulation.end_time)
     motions = PrescribedMotions(scene.solids)
     motions.advance(solids, 0.0, every=True)
     boundary = make_boundary(b, particles, solids, h)
@@ -102,6 +105,10 @@ def build(scene) -> Parts:
                             fluid_density=scene.fluid.density0)
     else:
         skipped.append("rigid bodies: no solid is dynamic; fluid forces on solids are not collected each step")
+    deforming = DeformingMeshes(solids)
+    if not len(deforming):
+        deforming = None
+        skipped.append("geometry refresh: no solid deforms, mesh grids are never rebuilt")
     if not motions.any_moving:
         motions = None
         skipped.append("solid motion: no solid has a prescribed motion, poses set once"
@@ -114,5 +121,5 @@ def build(scene) -> Parts:
         skipped.append("viscosity: none")
     if not scene.simulation.solver.divergence_solver:
         skipped.append("divergence solver: disabled in the scene")
-    return Parts(particles, grid, solids, motions, rigid, boundary, Coupler(boundary, solids), solver, viscosity,
+    return Parts(particles, grid, solids, motions, rigid, deforming, boundary, Coupler(boundary, solids), solver, viscosity,
                  skipped)

@@ -2,6 +2,8 @@
 
 One step (DESIGN.md "The data that flows through one step"):
   solids     prescribed motion -> poses (skipped when every solid is static)
+  geometry   deforming meshes: vertices and velocities at the step's time, grids refreshed
+             (solids/deforming_meshes.py; skipped when no solid deforms)
   neighbors  cell grid + neighbour lists (particles re-sorted by cell every sort_every steps)
   boundary   rho_B, grad rho_B per particle (Tube Maps)
   density    rho and the DFSPH factor
@@ -12,8 +14,8 @@ One step (DESIGN.md "The data that flows through one step"):
              (solids/coupling.py), then the rigid bodies' step with them and gravity, contacts
              included (solids/rigid.py), so they stand at t + dt when the particles get there
   advect     x += dt v, push particles found inside a solid back out
-  check      max speed (CFL step size for the next step, the bodies' surfaces included) and
-             non-finite values
+  check      max speed (CFL step size for the next step, the bodies' surfaces and the deforming
+             meshes' vertices included) and non-finite values
 The bodies' integration is the "solids advance" of DESIGN.md's order, done at the end of the step
 that measured their load instead of the start of the next: the same arithmetic (the fluid sees the
 bodies where last step's force moved them), with fluid and bodies at one time between steps, for
@@ -92,7 +94,8 @@ class Simulation:
         the settled fluid's first layer about 0.7 r), and a lattice is looser than the fluid it
         becomes, so the fluid must sink into place. (Setting v = 0 after each step caps that at g dt per step:
         too slow for a 300-step settling.) Initial velocities are restored afterwards; the clock,
-        counters and warm-start values start afresh. Dynamic bodies are held where they are configured."""
+        counters and warm-start values start afresh. Dynamic bodies are held where they are configured,
+        deforming meshes as at t = 0 (at rest: their grids are not refreshed, vertex velocities zero)."""
         if steps <= 0:
             return
         p = self.particles
@@ -122,6 +125,8 @@ class Simulation:
         parts = self.parts
         if parts.motions is not None:
             self._phase("solids", parts.motions.advance, parts.solids, self.time)
+        if parts.deforming is not None and not bodies_held:
+            self._phase("geometry", parts.deforming.advance, parts.solids, self.time)
         self._phase("neighbors", self._neighbors)
         self._phase("boundary", parts.boundary.update)
         self._phase("density", parts.solver.compute_density_and_factor)
@@ -135,6 +140,8 @@ class Simulation:
         speed, bad = self._phase("check", self.integrator.check)
         if speed is not None and parts.rigid is not None:
             speed = max(speed, parts.rigid.max_surface_speed())
+        if speed is not None and parts.deforming is not None and not bodies_held:
+            speed = max(speed, parts.deforming.max_surface_speed)
         self.steps += 1
         self.time += dt
         if bad is not None:
@@ -169,6 +176,8 @@ class Simulation:
         steps = max(self.steps, 1)
         rigid = self.parts.rigid
         bodies = {} if rigid is None else {"dynamic_bodies": len(rigid), "rigid_contacts_last_step": rigid.last_contacts}
+        if self.parts.deforming is not None:
+            bodies["deforming_meshes"] = self.parts.deforming.summary()
         return {
             "steps": self.steps,
             "simulated_time_s": self.time,

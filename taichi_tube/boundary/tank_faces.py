@@ -62,7 +62,7 @@ def _tank_of(config, shape):
     """(faces, concave edge pairs) when Tube Maps represents this solid by its faces, else None."""
     if isinstance(shape, shapes.Box) and shape.container:
         return box_tank_faces(shape), [(i, j) for i in range(6) for j in range(i + 1, 6) if i // 2 != j // 2]
-    if config.shape == "mesh" and config.container:
+    if config.shape == "mesh" and config.container and not config.deforms:     # a deforming tank keeps its SDF
         return right_angled_tank_faces(*config.load())
     return None
 

@@ -26,8 +26,13 @@ def _describe_dynamic(solid) -> str:
 def _describe_shape(solid) -> str:
     if solid.shape != "mesh":
         return solid.shape
-    origin = str(solid.file) if solid.file is not None else f"procedural {solid.procedural.kind}"
-    return f"mesh {origin} ({len(solid.load()[1])} triangles)"
+    origin = (str(solid.file) if solid.file is not None else f"procedural {solid.procedural.kind}"
+              if solid.procedural is not None else "from its frames")
+    text = f"mesh {origin} ({len(solid.load()[1])} triangles)"
+    if solid.deformation is not None:
+        text += (f", deforming ({solid.deformation_model().describe()}, refreshed every step)" if solid.deforms
+                 else f", statically deformed ({', '.join(d.type for d in solid.deformation)}, baked at load)")
+    return text
 
 
 def validate(path, overrides: list[str] | None = None) -> str:

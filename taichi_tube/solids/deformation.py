@@ -96,6 +96,9 @@ class ProceduralDeformation:
             x, v = step(x, v, t)
         return x, v
 
+    def describe(self) -> str:
+        return "procedural: " + ", ".join(c.type for c in self.configs)
+
     def _bend_problems(self):
         """(index, message) of the bends that fold or lap the mesh, checked on their input at t = 0."""
         out = []

@@ -74,6 +74,9 @@ class MeshSequence:
         u = position - k
         return (1.0 - u) * a + u * b, (b - a) * self.fps
 
+    def describe(self) -> str:
+        return f"sequence of {self.count} frames at {self.fps:g} fps, {'looped' if self.loop else 'last held'}"
+
     def box(self, end_time: float) -> tuple[np.ndarray, np.ndarray]:
         """The box holding every frame: linear interpolation stays in it (exact, for any run length)."""
         return self.frames.min(axis=(0, 1)), self.frames.max(axis=(0, 1))

@@ -59,7 +59,9 @@ class MeshSpec:
     grid ``spacing`` (None: 0.5 h) and ``margin`` beyond the reach of rho_B (None: one spacing);
     ``container``: fluid inside; ``smooth_distance``: distance to the smooth surface the mesh
     approximates; ``boundary_values``: per_particle or grid; ``cache``: keep the static grid on disk;
-    ``sharp_angle_deg``: edges whose faces turn by more are sharp (found once, at these vertices)."""
+    ``sharp_angle_deg``: edges whose faces turn by more are sharp (found once, at these vertices);
+    ``box``: (lo, hi) the body-frame box a deforming mesh will occupy (None: its vertices' box), which
+    the grid covers with the band."""
     name: str
     vertices: np.ndarray
     faces: np.ndarray
@@ -70,6 +72,7 @@ class MeshSpec:
     boundary_values: str = "per_particle"
     cache: bool = True
     sharp_angle_deg: float = DEFAULT_SHARP_ANGLE_DEG
+    box: tuple | None = None
 
 
 @ti.func
@@ -144,9 +147,12 @@ class MeshSet:
         self.bands = [self.reach + mg + sp for mg, sp in zip(margins, self.spacings)]
         self._vertices_np = [np.asarray(s.vertices, dtype=np.float64) for s in self.specs]
         grids = []
-        for v, sp, band in zip(self._vertices_np, self.spacings, self.bands):
+        for v, s, sp, band in zip(self._vertices_np, self.specs, self.spacings, self.bands):
             pad = band + 2.0 * sp
-            grids.append((v.min(axis=0) - pad, v.max(axis=0) + pad, sp, band))
+            lo, hi = v.min(axis=0), v.max(axis=0)
+            if s.box is not None:
+                lo, hi = np.minimum(lo, s.box[0]), np.maximum(hi, s.box[1])
+            grids.append((lo - pad, hi + pad, sp, band))
         try:
             self.layout = MeshLayout([(len(v), s.faces) for v, s in zip(self._vertices_np, self.specs)])
             self.sdf = MeshSDF(self.layout, grids)

@@ -24,9 +24,12 @@ KIND_MESH = -1          # a solid answered by the MeshSet, not by shapes.shape_q
 @ti.data_oriented
 class SolidSet:
     """Solids as fields. ``evaluate`` is the Tube Maps function (boundary/tube.py: tube_func);
-    mesh solids with ``boundary_values: grid`` use it to cache values at their grid nodes."""
+    mesh solids with ``boundary_values: grid`` use it to cache values at their grid nodes.
+    ``end_time``: how long deforming meshes (config ``deformation``) must fit their grids; they stand
+    as at t = 0 (velocities zero) until their driver (solids/deforming_meshes.py) refreshes them."""
 
-    def __init__(self, solid_configs, support_radius, evaluate=None, mesh_cache_dir=None, factor=5.0):
+    def __init__(self, solid_configs, support_radius, evaluate=None, mesh_cache_dir=None, factor=5.0,
+                 end_time=None):
         self.configs = list(solid_configs)
         self.names = [c.name for c in self.configs]
         self.num_solids = len(self.configs)
@@ -34,19 +37,26 @@ class SolidSet:
         for config in self.configs:
             if config.shape == "mesh":
                 mesh_index.append(len(specs))
-                specs.append(self._mesh_spec(config))
+                specs.append(self._mesh_spec(config, end_time))
                 shape_of.append(None)
             else:
                 mesh_index.append(-1)
                 shape_of.append(config.build_shape(support_radius))
         self.shapes = shape_of                    # analytic shapes (None for meshes), body frame
+        self.mesh_of = mesh_index                 # solid o -> its mesh in self.meshes, -1: analytic
         self.meshes = MeshSet(specs, support_radius, factor, evaluate) if specs else None
         self.has_meshes = self.meshes is not None
         self.mesh_log = []
         if self.has_meshes:
-            # No deformers yet: every mesh is rigid in its body frame, so its grid is built once.
+            # A mesh that does not deform is rigid in its body frame: its grid is built once.
+            deforming = [self.configs[o].deforms for o in range(self.num_solids) if mesh_index[o] >= 0]
+            for o, config in enumerate(self.configs):
+                if config.deforms:
+                    self.meshes.set_vertices(mesh_index[o], config.deformation_model().at(0.0)[0])
             self.meshes.prepare(mesh_cache_dir)
-            self.mesh_log = [f"{line} once (rigid in its body frame: never rebuilt)" for line in self.meshes.log]
+            self.mesh_log = [f"{line} at t = 0 (deforming: refreshed every step, no disk cache)" if moves else
+                             f"{line} once (rigid in its body frame: never rebuilt)"
+                             for line, moves in zip(self.meshes.log, deforming)]
         real = runtime.real()
         count = max(self.num_solids, 1)
         self.kind = ti.field(ti.i32, count)
@@ -65,15 +75,24 @@ class SolidSet:
             self.params.from_numpy(np.stack([np.zeros(shapes.PARAM_SIZE) if s is None else s.pack()
                                              for s in shape_of]).astype(runtime.np_real()))
         self._poses = [(np.eye(3), np.zeros(3))] * self.num_solids
+        self._velocities = [(np.zeros(3), np.zeros(3))] * self.num_solids
         for o in range(self.num_solids):
             self.set_pose(o, np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3))
 
     @staticmethod
-    def _mesh_spec(config):
+    def _mesh_spec(config, end_time):
+        """A mesh solid's spec: its placed (rest) mesh, on which sharp features are found once; a
+        deforming mesh's grid covers the box it occupies until end_time, and is never cached."""
         vertices, faces = config.load()
+        box = None
+        if config.deforms:
+            if end_time is None:
+                raise ValueError(f"end_time: solid {config.name!r} deforms; its grid is sized for the run's "
+                                 f"duration, so give SolidSet the end time")
+            box = config.deformation_box(end_time)
         return MeshSpec(config.name, vertices, faces, spacing=config.grid.spacing, margin=config.grid.margin,
                         container=config.container, smooth_distance=config.smooth_distance,
-                        boundary_values=config.boundary_values, cache=config.cache)
+                        boundary_values=config.boundary_values, cache=config.cache and not config.deforms, box=box)
 
     @property
     def has_grid_values(self) -> bool:
@@ -88,10 +107,15 @@ class SolidSet:
         self.linear_velocity[o] = np.asarray(v, dtype=np.float64).tolist()
         self.angular_velocity[o] = np.asarray(w, dtype=np.float64).tolist()
         self._poses[o] = (R, c)
+        self._velocities[o] = (np.asarray(v, dtype=np.float64), np.asarray(w, dtype=np.float64))
 
     def pose(self, o: int):
         """(R, c) of solid o as last set."""
         return self._poses[o]
+
+    def velocity(self, o: int):
+        """(v, w) of solid o as last set: v(p) = v + w x (p - c)."""
+        return self._velocities[o]
 
     # ------------------------------------------------------------------ queries (ti.func, world frame)
     @ti.func

@@ -1,0 +1,68 @@
+"""The geometry phase of a step: every deforming mesh solid (config ``deformation`` that changes in
+time) gets its body-frame vertices and vertex velocities at the step's time, uploaded, and its grid
+refreshed (SDF, curvature, grid values: solids/mesh_set.py MeshSet.refresh). Meshes that do not
+deform are never touched here; a scene without deforming meshes has no such phase.
+
+It runs after the rigid poses are set for the same time (the step's start), so the surface
+velocity a query returns, v + w x (p - c) + R v_deformation (solids/solid_set.py), and the largest
+vertex speed in the world frame (:attr:`max_surface_speed`, for the step size) are both at that time.
+"""
+import time
+
+import numpy as np
+
+
+class DeformingMeshes:
+    """The deforming mesh solids of ``solids`` (a SolidSet), each with its refresh count and times."""
+
+    def __init__(self, solids):
+        self.solids = [o for o, c in enumerate(solids.configs) if c.deforms]
+        self.names = [solids.names[o] for o in self.solids]
+        self.models = [solids.configs[o].deformation_model() for o in self.solids]
+        self.mesh = [solids.mesh_of[o] for o in self.solids]
+        self.refreshes = [0] * len(self.solids)
+        self.refresh_seconds = [0.0] * len(self.solids)       # MeshSet.refresh
+        self.deform_seconds = [0.0] * len(self.solids)        # vertices, velocities, upload
+        self.max_surface_speed = 0.0
+
+    def __len__(self):
+        return len(self.solids)
+
+    def advance(self, solids, t: float) -> None:
+        """Vertices and velocities of every deforming mesh at time t, uploaded and refreshed."""
+        meshes = solids.meshes
+        speed = 0.0
+        for k, (o, m, model) in enumerate(zip(self.solids, self.mesh, self.models)):
+            start = time.perf_counter()
+            x, v = model.at(t)
+            self._check_inside_grid(meshes, m, x, t)
+            meshes.set_vertices(m, x)
+            meshes.set_vertex_velocities(m, v)
+            R, _ = solids.pose(o)
+            linear, angular = solids.velocity(o)
+            world = v @ R.T + np.cross(angular, x @ R.T) + linear       # R v_b + w x (p - c) + c_dot
+            speed = max(speed, float(np.sqrt(np.max(np.einsum("ij,ij->i", world, world)))))
+            middle = time.perf_counter()
+            meshes.refresh(m, check=False)        # finite, outward (set_vertices) and inside its grid (above)
+            self.deform_seconds[k] += middle - start
+            self.refresh_seconds[k] += time.perf_counter() - middle
+            self.refreshes[k] += 1
+        self.max_surface_speed = speed
+
+    def _check_inside_grid(self, meshes, m, x, t):
+        """The mesh must keep its band inside the grid sized for [0, end_time] (SolidSet)."""
+        g = meshes.sdf.grids[m]
+        if np.any(x.min(axis=0) <= g.lower + g.band) or np.any(x.max(axis=0) >= g.upper - g.band):
+            raise ValueError(f"deforming mesh {meshes.names[m]!r} at t = {t:.6g} s leaves the grid sized for it over "
+                             f"[0, simulation.end_time]; run no longer than simulation.end_time, or raise it")
+
+    def summary(self) -> dict:
+        """Per deforming solid: what deforms it, refreshes run and their seconds (for the manifest)."""
+        return {name: {"deformation": self.models[k].describe(), "refreshes": self.refreshes[k],
+                       "refresh_s": round(self.refresh_seconds[k], 6), "vertices_s": round(self.deform_seconds[k], 6)}
+                for k, name in enumerate(self.names)}
+
+    def log_lines(self) -> list[str]:
+        return [f"deforming mesh {name!r} ({self.models[k].describe()}): {self.refreshes[k]} refreshes in "
+                f"{self.refresh_seconds[k]:.3g} s, vertices and velocities {self.deform_seconds[k]:.3g} s"
+                for k, name in enumerate(self.names)]
