@@ -56,6 +56,7 @@ class TorusMeshConfig(_ProceduralBase, TorusRadiiConfig):
 class BoxMeshConfig(_ProceduralBase):
     kind: Literal["box"]
     extents: Extents                                  # full side lengths
+    subdivisions: int = Field(0, ge=0, le=6)          # 12 * 4^s faces (to deform it)
 
 
 ProceduralMeshConfig = Annotated[Union[IcosphereMeshConfig, UVSphereMeshConfig, CapsuleMeshConfig, CylinderMeshConfig,

@@ -338,10 +338,16 @@ def _torus(major_radius, minor_radius, sections=32):
                           minor_sections=minor)
 
 
-def _box(extents):
+def _box(extents, subdivisions=0):
     extents = np.broadcast_to(np.asarray(extents, dtype=np.float64), (3,))
     _positive("box", **{f"extents[{i}]": e for i, e in enumerate(extents)})
-    return creation.box(extents=extents)
+    if int(subdivisions) != subdivisions or not 0 <= subdivisions <= 6:
+        raise ValueError(f"procedural_mesh('box'): subdivisions must be a whole number in 0..6 "
+                         f"(12 * 4^s faces; got {subdivisions!r})")
+    mesh = creation.box(extents=extents)
+    for _ in range(int(subdivisions)):           # each face into 4 (a box that a deformer can bend)
+        mesh = mesh.subdivide()
+    return mesh
 
 
 # kind -> builder; every shape is centred at the origin, axis (cylinder, capsule, torus) along z
@@ -359,7 +365,7 @@ def procedural_mesh(kind: str, **params):
     - ``cylinder``: radius, height, sections=32, axis z, capped
     - ``torus``: major_radius, minor_radius (< major_radius), sections=32 (one number or
       (major, minor)), around the z axis
-    - ``box``: extents (full side lengths, one number or 3)
+    - ``box``: extents (full side lengths, one number or 3), subdivisions=0 (0..6; 12 * 4^s faces)
     """
     build = PROCEDURAL_KINDS.get(kind)
     if build is None:
