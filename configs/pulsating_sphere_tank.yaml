@@ -3,7 +3,7 @@
 # every step from the deformed vertices, and the surface velocity (radial, up to 0.25 m/s) drives
 # the fluid through the boundary; nothing else moves.
 simulation:
-  particle_radius: 0.01
+  particle_radius: 0.008
   end_time: 1.0
   time_step: {initial: 0.002, max: 0.004, cfl: 0.4}
   relax_steps: 200        # settle the lattice at rest before t = 0 (the sphere held as at t = 0)

@@ -94,10 +94,14 @@ class Simulation:
         the settled fluid's first layer about 0.7 r), and a lattice is looser than the fluid it
         becomes, so the fluid must sink into place. (Setting v = 0 after each step caps that at g dt per step:
         too slow for a 300-step settling.) Initial velocities are restored afterwards; the clock,
-        counters and warm-start values start afresh. Dynamic bodies are held where they are configured,
-        deforming meshes as at t = 0 (at rest: their grids are not refreshed, vertex velocities zero)."""
+        counters and warm-start values start afresh. Every solid is held as at t = 0 and at rest: dynamic
+        bodies where they are configured, prescribed motions at their t = 0 pose with zero velocity,
+        deforming meshes as at t = 0 (grids not refreshed, vertex velocities zero); the first step
+        sets their velocities."""
         if steps <= 0:
             return
+        if self.parts.motions is not None:
+            self.parts.motions.hold(self.parts.solids, 0.0)
         p = self.particles
         v0 = p.v.to_numpy()
         dt = self.scene.simulation.time_step.max
@@ -123,7 +127,7 @@ class Simulation:
 
     def _one_step(self, dt, bodies_held=False):
         parts = self.parts
-        if parts.motions is not None:
+        if parts.motions is not None and not bodies_held:
             self._phase("solids", parts.motions.advance, parts.solids, self.time)
         if parts.deforming is not None and not bodies_held:
             self._phase("geometry", parts.deforming.advance, parts.solids, self.time)
@@ -175,9 +179,9 @@ class Simulation:
     def summary(self) -> dict:
         steps = max(self.steps, 1)
         rigid = self.parts.rigid
-        bodies = {} if rigid is None else {"dynamic_bodies": len(rigid), "rigid_contacts_last_step": rigid.last_contacts}
+        solids = {} if rigid is None else {"dynamic_bodies": len(rigid), "rigid_contacts_last_step": rigid.last_contacts}
         if self.parts.deforming is not None:
-            bodies["deforming_meshes"] = self.parts.deforming.summary()
+            solids["deforming_meshes"] = self.parts.deforming.summary()
         return {
             "steps": self.steps,
             "simulated_time_s": self.time,
@@ -187,5 +191,5 @@ class Simulation:
             "mean_divergence_iterations": self.counters["divergence_iterations"] / steps,
             "particles_near_boundary_last_step": int(self.parts.boundary.near_boundary[None]),
             "particles_inside_solids_at_end": self.parts.boundary.count_inside(),
-            **bodies,
+            **solids,
         }

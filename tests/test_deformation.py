@@ -361,6 +361,7 @@ solids:
     procedural: {kind: icosphere, radius: 0.08, subdivisions: 3}
     translation: [0.24, 0.14, 0.24]
     deformation: [{type: pulsate, amplitude: 0.25, law: {type: sine, frequency: 4}}]
+    motion: {type: translate, velocity: [0.2, 0.0, 0.0]}
 """
 
 
@@ -370,7 +371,9 @@ def test_pulsating_sphere_run_refreshes_every_step_and_keeps_the_fluid_out(tmp_p
     path.write_text(RUN)
     scene = config.load_scene(path)
     sim = Simulation(scene)
-    assert sim.parts.deforming.refreshes == [0]                  # held during the settling steps
+    assert sim.parts.deforming.refreshes == [0]                  # held as at t = 0 during the settling steps
+    np.testing.assert_array_equal(sim.parts.solids.pose(1)[1], 0.0)        # and not translated
+    np.testing.assert_array_equal(sim.parts.solids.velocity(1)[0], 0.0)
     assert any("mesh 'ball'" in line and "refreshed every step" in line for line in sim.skipped)
     while sim.steps < 12:
         sim.step()
@@ -380,5 +383,6 @@ def test_pulsating_sphere_run_refreshes_every_step_and_keeps_the_fluid_out(tmp_p
     x = sim.particles.to_numpy(["x"])["x"]
     last_refresh = sim.time - sim.last_dt                          # the sphere the last step's fluid saw
     radius = 0.08 * (1 + 0.25 * np.sin(2 * np.pi * 4 * last_refresh))
-    assert np.min(np.linalg.norm(x - [0.24, 0.14, 0.24], axis=1)) > radius
+    center = np.array([0.24 + 0.2 * last_refresh, 0.14, 0.24])
+    assert np.min(np.linalg.norm(x - center, axis=1)) > radius
     assert sim.timings["geometry"] > 0

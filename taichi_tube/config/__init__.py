@@ -15,8 +15,8 @@ A :class:`ConfigError` message names the file, the key path (``solids[1].radius`
       solids[1].radius: must be > 0 (got -0.1)
       simulation.end_tme: unknown key; did you mean 'end_time'?
 
-Modules: ``base`` (model base, value types), ``motion``, ``solids`` (analytic solids), ``mesh``
-(the mesh solid), ``schema`` (:class:`Scene`, its sections and derived values), ``loading``
+Modules: ``base`` (model base, value types), ``motion``, ``deformation`` (a mesh solid's deformers
+or mesh sequence), ``solids`` (analytic solids), ``mesh`` (the mesh solid), ``schema`` (:class:`Scene`, its sections and derived values), ``loading``
 (YAML and overrides), ``key_paths``, ``errors`` (messages), ``summary`` (:func:`validate`).
 """
 from taichi_tube.config.errors import ConfigError

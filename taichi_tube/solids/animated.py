@@ -72,6 +72,13 @@ class PrescribedMotions:
     def any_moving(self) -> bool:
         return any(self.moving)
 
+    def hold(self, solids, t: float) -> None:
+        """The moving solids posed at time t and at rest (zero velocities): Simulation.relax's settling."""
+        for o, motion in enumerate(self.motions):
+            if motion.moving:
+                R, c = motion.pose(t)
+                solids.set_pose(o, R, c, np.zeros(3), np.zeros(3))
+
     def advance(self, solids, t: float, every: bool = False) -> None:
         """Poses and velocities of the moving solids (all of them with ``every``) at time t."""
         for o, motion in enumerate(self.motions):
