@@ -177,3 +177,32 @@ def test_box_mesh_tank_is_represented_like_the_analytic_box_tank():
     from taichi_tube.boundary.tank_faces import right_angled_tank_faces
     from taichi_tube.io.meshes import procedural_mesh
     assert right_angled_tank_faces(*procedural_mesh("cylinder", radius=0.3, height=0.5, sections=6)) is None
+
+
+def test_cube_mesh_obstacle_matches_the_analytic_box_at_faces_edges_and_corners():
+    """A procedural cube mesh as an obstacle (fluid outside) goes through the mesh query: its 12 edges
+    are sharp (90 degrees), so points whose closest point is on an edge or corner get the planar
+    order at the exact distance, and points over a face the face's distance with H = K = 0, as the
+    analytic box gives them. rho_B and its gradient agree within 1e-2 (the issue's bound) everywhere
+    within reach, face, edge and corner regions, the edge regions at several angles around the edge."""
+    center, half = np.array([0.5, 0.5, 0.5]), np.array([0.1, 0.1, 0.1])
+    analytic = solid(name="crate", shape="box", center=center.tolist(), half_extents=half.tolist())
+    mesh = solid(name="crate", shape="mesh", cache=False, procedural={"kind": "box", "extents": (2 * half).tolist()},
+                 translation=center.tolist())
+    d = np.array([0.05, 0.3, 0.6, 0.9]) * H                  # distances to the surface, all within reach
+    face = [center + [0.3 * half[0], -0.2 * half[1], half[2] + s] for s in d]
+    angles = np.radians([10.0, 45.0, 80.0])                  # around the edge x = y = +half, along z
+    edge = [center + [half[0] + s * np.cos(a), half[1] + s * np.sin(a), 0.4 * half[2]] for s in d for a in angles]
+    corner = [center + half + s * np.array([0.6, 0.5, 0.62]) / np.linalg.norm([0.6, 0.5, 0.62]) for s in d]
+    points = np.array(face + edge + corner)
+    values = []
+    for body in (analytic, mesh):
+        particles = FluidParticles(len(points), R)
+        particles.from_numpy(points)
+        boundary = TubeMapsBoundary(particles, SolidSet([body], H), H)
+        boundary.update()
+        values.append(particles.to_numpy(["rho_b", "grad_rho_b"]))
+    rho_analytic = values[0]["rho_b"]
+    assert rho_analytic.min() > 1e-5 and rho_analytic.max() > 0.3     # the points see the walls
+    assert values[1]["rho_b"] == pytest.approx(rho_analytic, abs=1e-10)
+    assert values[1]["grad_rho_b"] * H == pytest.approx(values[0]["grad_rho_b"] * H, abs=1e-10)

@@ -31,7 +31,7 @@ DEFAULT_TESTS = ["tests/test_boundary_physics.py", "tests/test_simulation.py"]
 TUBE_MAPS = "taichi_tube/boundary/tube_maps.py"
 BASE = "taichi_tube/boundary/base.py"
 SCHEMA = "taichi_tube/config/schema.py"
-WALL_OFFSET_DEFAULT = "wall_offset: float = Field(0.0, ge=0, le=2)"
+WALL_OFFSET_FIELD = "wall_offset: float = Field("     # followed by the default, then ", ge=0, le=2)"
 
 
 @dataclass(frozen=True)
@@ -72,6 +72,15 @@ MUTATIONS = [
               "self.contact_solid[i, k] = ti.select(k == 0, solid, self.contact_solid[i, 0])\n"),
     )),
 ]
+
+
+def wall_offset_patch(value: float) -> Patch:
+    """The patch setting boundary.wall_offset's default in config/schema.py to ``value``."""
+    line = next((line for line in (ROOT / SCHEMA).read_text().splitlines() if WALL_OFFSET_FIELD in line), None)
+    if line is None:
+        sys.exit(f"mutations: --wall-offset: no line with {WALL_OFFSET_FIELD!r} in {SCHEMA}; update WALL_OFFSET_FIELD")
+    head, rest = line.split(WALL_OFFSET_FIELD, 1)
+    return Patch(SCHEMA, line, f"{head}{WALL_OFFSET_FIELD}{value!r}, {rest.split(',', 1)[1].lstrip()}")
 
 
 def copy_tree(dest: pathlib.Path) -> None:
@@ -146,8 +155,7 @@ def main(argv=None):
     unknown = set(args.only or []) - {m.name for m in MUTATIONS}
     if unknown:
         sys.exit(f"mutations: --only: unknown {sorted(unknown)}; known: {[m.name for m in MUTATIONS]}")
-    common = () if args.wall_offset is None else (
-        Patch(SCHEMA, WALL_OFFSET_DEFAULT, WALL_OFFSET_DEFAULT.replace("0.0", repr(args.wall_offset), 1)),)
+    common = () if args.wall_offset is None else (wall_offset_patch(args.wall_offset),)
     print(f"tests: {' '.join(args.tests)}" + ("" if args.wall_offset is None
                                              else f"; boundary.wall_offset default {args.wall_offset} in every run"))
     for m in chosen:
