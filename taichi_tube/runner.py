@@ -1,9 +1,11 @@
 """A batch run: build the simulation, step to the end time, export frames, write the manifest.
 
 Outputs in ``outputs/<scene>/`` (or ``--out``): ``fluid.pvd`` + ``fluid_NNNNN.vtu`` (particles),
-``solid_<name>.pvd`` + frames (surfaces; one frame for a static solid), ``rigid_bodies.csv`` (with
-dynamic solids: per frame and body, solids/rigid.py CSV_COLUMNS), ``manifest.json`` (resolved
-config, versions, phase timings, what was skipped, counters, status).
+``solid_<name>.pvd`` + frames (surfaces with point data ``velocity`` and, on meshes, ``fluid_force``;
+every frame for a solid that moves or deforms, one for a static solid), ``scene.pvd`` (all series in
+one collection), ``rigid_bodies.csv`` (with dynamic solids: per frame and body, solids/rigid.py
+CSV_COLUMNS), ``manifest.json`` (resolved config, versions, phase timings, what was skipped, the
+run's summary with its leak counts, status, the files written).
 Nothing is written before the scene has validated and the solver is built.
 """
 import time
@@ -28,6 +30,7 @@ class RunResult:
     frames: int
     status: str
     summary: dict
+    simulation: Simulation      # as the run left it
 
 
 class _Exporter:
@@ -36,13 +39,11 @@ class _Exporter:
         cfg = sim.scene.output
         self.fluid = out.series("fluid")
         self.fields = list(cfg.fields)
+        self.out = out
         self.solids = []
         if cfg.write_solids:
             self.extent = float(np.max(np.subtract(*sim.scene.domain_bounds()[::-1])))
-            motions = sim.parts.motions
-            moving = motions.moving if motions is not None else [False] * sim.parts.solids.num_solids
-            self.solids = [(out.mesh_series(f"solid_{c.name}"), moving[k] or c.dynamic is not None)
-                           for k, c in enumerate(sim.parts.solids.configs)]
+            self.solids = [out.mesh_series(f"solid_{name}") for name in sim.parts.solids.names]
         self.bodies = CsvTable(out.path / RIGID_BODIES_CSV, CSV_COLUMNS) if sim.parts.rigid is not None else None
         self.frames = 0
 
@@ -53,14 +54,27 @@ class _Exporter:
         names = ["x"] + [EXPORT_NAMES[f] for f in self.fields]
         data = sim.particles.to_numpy(names)
         self.fluid.write_frame(sim.time, data.pop("x"), {f: data[EXPORT_NAMES[f]] for f in self.fields})
-        if self.solids:
-            meshes = sim.parts.solids.surface_meshes(self.extent)
-            for (writer, moving), (name, vertices, faces) in zip(self.solids, meshes):
-                if moving or self.frames == 0:
-                    writer.write_frame(sim.time, vertices, faces)
+        self._write_solids()
         if self.bodies is not None:
             self.bodies.append(sim.parts.rigid.csv_rows(sim.time))
+        self.out.write_scene()
         self.frames += 1
+
+    def _write_solids(self):
+        """Every solid that moves or deforms, and the others in the first frame only."""
+        solids, parts = self.sim.parts.solids, self.sim.parts
+        due = [o for o in range(len(self.solids)) if self.frames == 0 or solids.changes(o)]
+        if not due:
+            return
+        if parts.motions is not None:
+            # a step sets prescribed poses at its start: bring them to the frame's time (the next
+            # step sets the same ones)
+            parts.motions.advance(solids, self.sim.time)
+        if any(solids.mesh_of[o] >= 0 for o in due):
+            parts.coupler.spread_to_vertices()
+        for o in due:
+            surface = solids.surface(o, self.extent)
+            self.solids[o].write_frame(self.sim.time, surface.vertices, surface.faces, surface.point_data)
 
 
 def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print) -> RunResult:
@@ -112,10 +126,15 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
         summary.update(status=status, frames=exporter.frames, build_s=build_seconds, wall_s=wall,
                        ms_per_step=1e3 * wall / max(sim.steps, 1), warnings=warnings)
         timings = {name: round(seconds, 6) for name, seconds in sorted(sim.timings.items())}
-        write_manifest(out.path, dict(scene.resolved_dict(), summary=summary), timings, sim.skipped)
+        outputs = out.listing()
+        if exporter.bodies is not None:
+            outputs["rigid_bodies"] = RIGID_BODIES_CSV
+        write_manifest(out.path, dict(scene.resolved_dict(), summary=summary), timings, sim.skipped,
+                       outputs=outputs)
     log(f"{status}: {sim.steps} steps, {exporter.frames} frames, {summary['ms_per_step']:.1f} ms/step, "
-        f"{summary['pushed_out_particles']} particles pushed out of solids -> {out.path}")
-    return RunResult(out.path, exporter.frames, status, summary)
+        f"{summary['pushed_out_particles']} particle moves by the push-out, "
+        f"{summary['particles_inside_solids_at_end']} particles inside solids at the end -> {out.path}")
+    return RunResult(out.path, exporter.frames, status, summary, sim)
 
 
 def _progress(enabled, total, by_steps):

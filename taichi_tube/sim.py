@@ -166,17 +166,24 @@ class Simulation:
         self.parts.solver.compute_pressure(self.last_dt)
 
     def summary(self) -> dict:
+        """The run in numbers, for the manifest. The two leak counts: ``pushed_out_particles``, the
+        moves the push-out safety net made since t = 0 (a particle moved in k steps, or out of two
+        solids in one, counts each time), and ``particles_inside_solids_at_end``, the particles on
+        the far side of some solid now (boundary.count_inside), also as a fraction of all."""
         steps = max(self.steps, 1)
         rigid = self.parts.rigid
         bodies = {} if rigid is None else {"dynamic_bodies": len(rigid), "rigid_contacts_last_step": rigid.last_contacts}
+        particles = self.particles.num_active
+        inside = self.parts.boundary.count_inside()
         return {
             "steps": self.steps,
             "simulated_time_s": self.time,
-            "particles": self.particles.num_active,
+            "particles": particles,
             "pushed_out_particles": self.counters["pushed_out"],
             "mean_pressure_iterations": self.counters["pressure_iterations"] / steps,
             "mean_divergence_iterations": self.counters["divergence_iterations"] / steps,
             "particles_near_boundary_last_step": int(self.parts.boundary.near_boundary[None]),
-            "particles_inside_solids_at_end": self.parts.boundary.count_inside(),
+            "particles_inside_solids_at_end": inside,
+            "particles_inside_solids_at_end_fraction": inside / max(particles, 1),
             **bodies,
         }

@@ -139,8 +139,10 @@ class BoundaryMethod:
                     ti.atomic_add(self.pushed_out[None], 1)
 
     def count_inside(self) -> int:
-        """Particles now inside some solid, on the far side of its surface (after a step's push-out:
-        those it could not move, e.g. beyond a mesh's band)."""
+        """Particles now on the far side of some solid's surface, phi < 0 (after a step's push-out:
+        those it could not move). Any solid counts, analytic or mesh, obstacle or container; a mesh
+        gives the sign alone where push-out finds no normal (deep inside, beyond its band; off a
+        container's grid), and such particles count too."""
         if self.solids.num_solids == 0:
             return 0
         self.inside[None] = 0
@@ -152,6 +154,6 @@ class BoundaryMethod:
         for i in range(self.p.n[None]):
             inside = 0
             for o in range(self.solids.num_solids):
-                if self._inside(self.solids.query(o, self.p.x[i])):
+                if self.solids.query(o, self.p.x[i]).phi < 0.0:
                     inside = 1
             ti.atomic_add(self.inside[None], inside)

@@ -4,7 +4,8 @@ Files a run writes into its directory ``outputs/<scene>/``::
 
     <series>_00000.vtu ...   one frame each (fluid: a point cloud; solids: triangle surfaces)
     <series>.pvd             ParaView collection: every frame written so far, with its time
-    manifest.json            resolved config, timings, what was skipped, package versions
+    scene.pvd                every series in one collection, one part (block) each
+    manifest.json            resolved config, timings, what was skipped, package versions, outputs
     rigid_bodies.csv         per frame, every dynamic body's state and fluid load (io/table.py)
 
 Every file is written atomically: to a hidden temp file in the same directory, then
@@ -19,6 +20,7 @@ leaves anything else alone; with ``overwrite=False`` it refuses instead.
 """
 from __future__ import annotations
 
+import bisect
 import json
 import os
 import platform
@@ -33,6 +35,7 @@ import meshio
 import numpy as np
 
 MANIFEST_NAME = "manifest.json"
+SCENE_PVD = "scene.pvd"
 RIGID_BODIES_CSV = "rigid_bodies.csv"
 FRAME_DIGITS = 5
 TEMP_SUFFIX = ".tmp"
@@ -69,13 +72,19 @@ def _atomic_write_text(path: Path, text: str) -> None:
     _atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
 
 
-def _pvd_text(frames: list[tuple[float, str]]) -> str:
+def _collection_text(entries) -> str:
+    """A .pvd collection of ``entries`` (time, part, block name or None, file name)."""
     root = ET.Element("VTKFile", type="Collection", version="0.1", byte_order="LittleEndian")
     coll = ET.SubElement(root, "Collection")
-    for time, name in frames:
-        ET.SubElement(coll, "DataSet", timestep=repr(float(time)), group="", part="0", file=name)
+    for time, part, block, name in entries:
+        named = {} if block is None else {"name": block}
+        ET.SubElement(coll, "DataSet", timestep=repr(float(time)), group="", part=str(part), **named, file=name)
     ET.indent(root)
     return '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _pvd_text(frames: list[tuple[float, str]]) -> str:
+    return _collection_text([(time, 0, None, name) for time, name in frames])
 
 
 def _point_data(point_data: dict | None, n: int) -> dict[str, np.ndarray]:
@@ -178,14 +187,18 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-def write_manifest(directory, resolved_config: dict, timings: dict, skipped, versions: dict | None = None) -> Path:
+def write_manifest(directory, resolved_config: dict, timings: dict, skipped, versions: dict | None = None,
+                   outputs: dict | None = None) -> Path:
     """Write ``manifest.json`` (atomically): the resolved config, the phase timings, what the
-    run skipped and the package versions (default :func:`package_versions`).  NaN/inf in any
-    value is refused, since it is not JSON."""
+    run skipped, the package versions (default :func:`package_versions`) and, when given, the
+    files it wrote (``outputs``, e.g. :meth:`OutputDirectory.listing`).  NaN/inf in any value is
+    refused, since it is not JSON."""
     path = Path(directory) / MANIFEST_NAME
     doc = {"written_at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
            "config": resolved_config, "timings": timings, "skipped": skipped,
            "versions": package_versions() if versions is None else versions}
+    if outputs is not None:
+        doc["outputs"] = outputs
     _atomic_write_text(path, json.dumps(doc, indent=2, allow_nan=False, default=_json_default) + "\n")
     return path
 
@@ -199,14 +212,14 @@ class OutputDirectory:
     :data:`RUN_FILE_PATTERN`: ``*_00000.vtu`` frames, ``*.pvd``, ``manifest.json``, ``rigid_bodies.csv``, hidden
     ``*.tmp`` files), so stale frames of a longer earlier run never mix with new ones; other
     files and sub-directories are kept.  With ``overwrite=False`` it raises FileExistsError
-    instead of removing anything.
+    instead of removing anything.  :meth:`write_scene` indexes all its series in ``scene.pvd``.
     """
 
     def __init__(self, path, overwrite: bool = True):
         self.path = Path(path)
         self.overwrite = overwrite
         self.started = False
-        self._series: set[str] = set()
+        self._series: list[_Series] = []      # in the order they were claimed: the scene's parts
 
     def stale_files(self) -> list[Path]:
         if not self.path.is_dir():
@@ -232,10 +245,13 @@ class OutputDirectory:
     def _claim(self, writer: _Series) -> _Series:
         if not self.started:
             raise RuntimeError("OutputDirectory.start() must be called before writers are created")
-        if writer.series_name in self._series:
+        if writer.pvd_path.name == SCENE_PVD:
+            raise ValueError(f"series_name: {writer.series_name!r} is reserved for the scene's collection "
+                             f"({SCENE_PVD}); give the series another name")
+        if writer.series_name in {w.series_name for w in self._series}:
             raise ValueError(f"series_name: {writer.series_name!r} is already used in {self.path}; "
                              f"give each series its own name")
-        self._series.add(writer.series_name)
+        self._series.append(writer)
         return writer
 
     def series(self, name: str) -> SeriesWriter:
@@ -245,3 +261,25 @@ class OutputDirectory:
     def mesh_series(self, name: str) -> MeshSeriesWriter:
         """A triangle-surface series in this directory (each name once per run)."""
         return self._claim(MeshSeriesWriter(self.path, name))
+
+    def write_scene(self) -> Path:
+        """Write ``scene.pvd`` (atomically): every series as one part (a block named after it) at
+        every time any series has a frame, each with its latest frame at or before that time.
+        ParaView's PVD reader shows at time t only the entries listed with timestep t, so a static
+        solid's single frame is listed at every time."""
+        series_times = [[t for t, _ in w.frames] for w in self._series]
+        entries = []
+        for time in sorted({t for ts in series_times for t in ts}):
+            for part, (w, ts) in enumerate(zip(self._series, series_times)):
+                k = bisect.bisect_right(ts, time) - 1
+                if k >= 0:
+                    entries.append((time, part, w.series_name, w.frames[k][1]))
+        path = self.path / SCENE_PVD
+        _atomic_write_text(path, _collection_text(entries))
+        return path
+
+    def listing(self) -> dict:
+        """The files written so far: ``scene`` (scene.pvd, or None before :meth:`write_scene`) and
+        per series its ``.pvd`` and frame count."""
+        return {"scene": SCENE_PVD if (self.path / SCENE_PVD).is_file() else None,
+                "series": {w.series_name: {"pvd": w.pvd_path.name, "frames": len(w.frames)} for w in self._series}}

@@ -171,6 +171,7 @@ class MeshSet:
         self.node_rho = ti.field(real, max(int(self.value_begin[-1]), 1))
         self.node_grad = ti.Vector.field(3, real, max(int(self.value_begin[-1]), 1))
         self.vertex_velocity = ti.Vector.field(3, real, self.layout.num_vertices)   # body frame
+        self.vertex_force = ti.Vector.field(3, real, self.layout.num_vertices)      # world frame, by the Coupler
         self.edge_sharp = ti.field(ti.i32, self.sdf.edge_faces.shape[0])     # per global edge (mesh_topology's)
         self.vertex_sharp = ti.field(ti.i32, self.layout.num_vertices)       # on a sharp edge
         self.face_flat = ti.field(ti.i32, self.layout.num_faces)             # touches a sharp vertex
@@ -200,6 +201,23 @@ class MeshSet:
             raise ValueError(f"velocities (mesh '{self.names[m]}'): expected {n} finite vectors of shape ({n}, 3), "
                              f"got shape {v.shape}")
         write_rows(self.vertex_velocity, int(self.layout.vertex_begin[m]), v.astype(runtime.np_real()))
+
+    def vertices(self, m: int) -> np.ndarray:
+        """Mesh m's vertex positions (V, 3) as last set (body frame; the host copy, no device read)."""
+        return self._vertices_np[m]
+
+    def faces(self, m: int) -> np.ndarray:
+        """Mesh m's faces (F, 3), its own vertex ids."""
+        return self.layout.faces_np[m]
+
+    def vertex_velocities(self, m: int) -> np.ndarray:
+        """Mesh m's vertex velocities (V, 3), body frame (a device read: export, tests)."""
+        return self.layout.rows(self.vertex_velocity, m)
+
+    def vertex_forces(self, m: int) -> np.ndarray:
+        """The fluid's force on each of mesh m's vertices (V, 3), world frame, as Coupler.spread_to_vertices
+        last left it (a device read: export, tests)."""
+        return self.layout.rows(self.vertex_force, m)
 
     def refresh(self, m: int, check: bool = True) -> None:
         """Rebuild mesh m's SDF grid and curvature (and node values) from its current vertices."""

@@ -10,15 +10,29 @@ How a boundary method represents a solid (Tube Maps: a box tank as six planes) i
 business: it may query any analytic shape posed by a solid through :meth:`query_shape`.
 Forces and torques are written by solids/coupling.py, the one place where fluid forces reach solids.
 """
+from dataclasses import dataclass
+
 import numpy as np
 import taichi as ti
 
 from taichi_tube import runtime
 from taichi_tube.geometry import shapes
+from taichi_tube.solids.animated import PrescribedMotion
 from taichi_tube.solids.mesh_set import MeshSet, MeshSpec
 from taichi_tube.solids.surface import surface_point_type
 
 KIND_MESH = -1          # a solid answered by the MeshSet, not by shapes.shape_query
+
+
+@dataclass
+class SolidSurface:
+    """A solid's surface now, for export: world-frame ``vertices`` (V, 3), ``faces`` (F, 3) and
+    ``point_data``: ``velocity`` (world-frame surface velocity at each vertex), and for a mesh
+    ``fluid_force`` (world frame, per vertex)."""
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    point_data: dict
 
 
 @ti.data_oriented
@@ -40,6 +54,7 @@ class SolidSet:
                 mesh_index.append(-1)
                 shape_of.append(config.build_shape(support_radius))
         self.shapes = shape_of                    # analytic shapes (None for meshes), body frame
+        self.mesh_of = mesh_index                 # mesh of solid o in self.meshes, -1: analytic
         self.meshes = MeshSet(specs, support_radius, factor, evaluate) if specs else None
         self.has_meshes = self.meshes is not None
         self.mesh_log = []
@@ -64,7 +79,13 @@ class SolidSet:
             self.mesh_index.from_numpy(np.array(mesh_index, dtype=np.int32))
             self.params.from_numpy(np.stack([np.zeros(shapes.PARAM_SIZE) if s is None else s.pack()
                                              for s in shape_of]).astype(runtime.np_real()))
+        # Whether solid o's shape changes in its body frame: the deformation driver sets it (export
+        # writes such a solid every frame). Prescribed motion and dynamics move it rigidly.
+        self.deforming = [False] * self.num_solids
+        self._moves = [PrescribedMotion(c.motion).moving or c.dynamic is not None for c in self.configs]
+        self._export_meshes = {}                  # o -> body-frame export mesh of an analytic solid
         self._poses = [(np.eye(3), np.zeros(3))] * self.num_solids
+        self._velocities = [(np.zeros(3), np.zeros(3))] * self.num_solids
         for o in range(self.num_solids):
             self.set_pose(o, np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3))
 
@@ -88,10 +109,20 @@ class SolidSet:
         self.linear_velocity[o] = np.asarray(v, dtype=np.float64).tolist()
         self.angular_velocity[o] = np.asarray(w, dtype=np.float64).tolist()
         self._poses[o] = (R, c)
+        self._velocities[o] = (np.asarray(v, dtype=np.float64), np.asarray(w, dtype=np.float64))
 
     def pose(self, o: int):
         """(R, c) of solid o as last set."""
         return self._poses[o]
+
+    def velocity(self, o: int):
+        """(v, w) of solid o as last set: v(p) = v + w x (p - c)."""
+        return self._velocities[o]
+
+    def changes(self, o: int) -> bool:
+        """Whether solid o's pose or shape can change during the run (prescribed motion, dynamics,
+        deformation); a solid that does not is exported once."""
+        return self._moves[o] or self.deforming[o]
 
     # ------------------------------------------------------------------ queries (ti.func, world frame)
     @ti.func
@@ -155,12 +186,30 @@ class SolidSet:
                     grad = self.rotation[o] @ grad_b
         return found, surface, rho, grad
 
+    @ti.func
+    def nearest_feature(self, o, x):
+        """(tri, bary) stored at the grid node of mesh solid o nearest world point x: the closest point of
+        that node, no search (tri = -1 beyond the grid's band or off the grid)."""
+        return self.meshes.nearest_node_feature(self.mesh_index[o], self._body(o, x))
+
     # ------------------------------------------------------------------ export
-    def surface_meshes(self, extent: float):
-        """(name, vertices, faces) of every solid in its current pose, for export."""
-        meshes = []
-        for o, config in enumerate(self.configs):
-            vertices, faces = config.load() if config.shape == "mesh" else self.shapes[o].surface_mesh(extent)
-            R, c = self.pose(o)
-            meshes.append((config.name, vertices @ R.T + c, faces))
-        return meshes
+    def surface(self, o: int, extent: float) -> SolidSurface:
+        """Solid o's surface in its current pose and shape. A mesh's vertices as last set (deformed
+        ones too), moving with v + w x (p - c) + R u (u its body-frame vertex velocities), with the
+        fluid's force per vertex as Coupler.spread_to_vertices last left it; an analytic shape's
+        export mesh (``extent``: the size of unbounded ones) with the rigid velocity."""
+        R, c = self.pose(o)
+        v, w = self.velocity(o)
+        m = self.mesh_of[o]
+        if m >= 0:
+            vertices, faces = self.meshes.vertices(m), self.meshes.faces(m)
+        else:
+            if o not in self._export_meshes:
+                self._export_meshes[o] = self.shapes[o].surface_mesh(extent)
+            vertices, faces = self._export_meshes[o]
+        world = vertices @ R.T + c
+        point_data = {"velocity": v + np.cross(w, world - c)}
+        if m >= 0:
+            point_data["velocity"] += self.meshes.vertex_velocities(m) @ R.T
+            point_data["fluid_force"] = self.meshes.vertex_forces(m)
+        return SolidSurface(self.names[o], world, faces, point_data)
