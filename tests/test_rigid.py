@@ -244,6 +244,8 @@ def test_run_writes_the_trajectory_csv_and_frames(tmp_path):
     np.testing.assert_allclose(np.linalg.norm(values[:, 4:8], axis=1), 1.0, atol=1e-9)   # unit quaternions
     assert summary["pushed_out_particles"] >= 0 and summary["particles_inside_solids_at_end"] == 0
     assert summary["dynamic_bodies"] == 1
+    assert manifest["outputs"]["rigid_bodies"] == "rigid_bodies.csv"
+    assert manifest["outputs"]["series"]["solid_ball"]["frames"] == summary["frames"]
     ball_frames = sorted(out.glob("solid_ball_*.vtu"))
     assert len(ball_frames) == summary["frames"]                           # a dynamic solid is exported every frame
     first, last = (meshio.read(p).points for p in (ball_frames[0], ball_frames[-1]))

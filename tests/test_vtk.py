@@ -164,6 +164,36 @@ def test_new_run_clears_the_previous_runs_files_only(tmp_path, rng):
     assert not (tmp_path / "fluid_00001.vtu").exists()
 
 
+def test_scene_pvd_lists_each_series_latest_frame_at_every_time(tmp_path, rng):
+    """Fluid at 0, 0.1, 0.2; a moving solid from 0.1 on; a static solid once at 0: at each time every
+    series that has begun lists the frame current then (ParaView reads only entries of timestep t)."""
+    out = OutputDirectory(tmp_path)
+    out.start()
+    fluid, moving, static = out.series("fluid"), out.mesh_series("solid_a"), out.mesh_series("solid_b")
+    tri = np.array([[0, 1, 2]])
+    static.write_frame(0.0, rng.uniform(size=(3, 3)), tri)
+    for t in (0.0, 0.1, 0.2):
+        fluid.write_frame(t, rng.uniform(size=(4, 3)))
+        if t > 0:
+            moving.write_frame(t, rng.uniform(size=(3, 3)), tri)
+        assert out.write_scene() == tmp_path / "scene.pvd"
+    root = ET.parse(tmp_path / "scene.pvd").getroot()
+    listed = [(float(d.get("timestep")), d.get("part"), d.get("name"), d.get("file"))
+              for d in root.find("Collection").findall("DataSet")]
+    assert listed == [(0.0, "0", "fluid", "fluid_00000.vtu"), (0.0, "2", "solid_b", "solid_b_00000.vtu"),
+                      (0.1, "0", "fluid", "fluid_00001.vtu"), (0.1, "1", "solid_a", "solid_a_00000.vtu"),
+                      (0.1, "2", "solid_b", "solid_b_00000.vtu"),
+                      (0.2, "0", "fluid", "fluid_00002.vtu"), (0.2, "1", "solid_a", "solid_a_00001.vtu"),
+                      (0.2, "2", "solid_b", "solid_b_00000.vtu")]
+    assert out.listing() == {"scene": "scene.pvd", "series": {"fluid": {"pvd": "fluid.pvd", "frames": 3},
+                                                              "solid_a": {"pvd": "solid_a.pvd", "frames": 2},
+                                                              "solid_b": {"pvd": "solid_b.pvd", "frames": 1}}}
+    assert temp_files(tmp_path) == []
+    with pytest.raises(ValueError, match="reserved"):
+        out.series("scene")
+    assert "scene.pvd" in [p.name for p in OutputDirectory(tmp_path).stale_files()]     # a run's file
+
+
 def test_start_refuses_a_file_in_the_way(tmp_path):
     (tmp_path / "scene").write_text("")
     with pytest.raises(FileExistsError, match="not a directory"):
@@ -179,7 +209,9 @@ def test_manifest(tmp_path):
     assert path == tmp_path / "manifest.json"
     assert doc["config"] == config and doc["skipped"] == skipped
     assert doc["timings"] == {"neighbors": 1.25, "boundary": 0.5, "steps": 40}
-    assert doc["versions"] == package_versions() and "written_at" in doc
+    assert doc["versions"] == package_versions() and "written_at" in doc and "outputs" not in doc
+    outputs = {"scene": "scene.pvd", "rigid_bodies": "rigid_bodies.csv"}
+    assert json.loads(write_manifest(tmp_path, config, timings, skipped, outputs=outputs).read_text())["outputs"] == outputs
     before = path.read_text()
     with pytest.raises(ValueError):
         write_manifest(tmp_path, config, {"neighbors": float("nan")}, skipped)
