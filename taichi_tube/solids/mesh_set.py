@@ -37,6 +37,7 @@ pseudo-normals, curvature) keyed by the mesh, its grid and the precision; grid v
 from it on load (milliseconds), so they always match the boundary's Tube Maps function.
 """
 import hashlib
+import os
 import pathlib
 from dataclasses import dataclass
 
@@ -292,7 +293,7 @@ class MeshSet:
         arrays = {name: field.to_numpy()[first:first + count] for name, (field, first, count) in rows.items()}
         arrays["tri"] = np.where(arrays["tri"] >= 0, arrays["tri"] - face_base, -1)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp")
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")   # parallel runs: one each
         with open(tmp, "wb") as fh:
             np.savez(fh, **arrays)
         tmp.replace(path)
