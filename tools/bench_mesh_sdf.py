@@ -3,9 +3,9 @@
 Geometry of Tube Maps §5 at a simulation's resolution: R = 1, h = 0.1 R, grid spacing
 0.5 h, band = h + spacing; all meshes in one MeshSDF (the kernels compile once, on the first mesh),
 each built on its own.  Rows: build (check on: reads back the mesh's bounding box and volume), build with
-check=False, its stages, the upload of new vertex positions, and closest_feature at points
-within h of the surface.  Median and min over --repeats calls (the min is the better
-estimate on a shared machine).
+check=False, its stages, a narrow-band refresh of the unmoved mesh (tools/bench_refresh.py times it on a
+deforming one), the upload of new vertex positions, and closest_feature at points within h of the
+surface.  Median and min over --repeats calls (the min is the better estimate on a shared machine).
 
     python tools/bench_mesh_sdf.py [--precision f32] [--threads 2] [--repeats 20]
 """
@@ -70,10 +70,12 @@ def main() -> None:
         print(f"{label}: {len(f)} faces, grid {grid.shape} = {grid.num_nodes} nodes, {in_band} in band")
         timed("build()", lambda: sdf.build(m))
         timed("build(check=False)", lambda: sdf.build(m, check=False))
+        side = sdf.band_side(m)              # the stages below refill this band list, as build does
         timed("  pseudo-normals", lambda: sdf._pseudo_normals(m))
-        timed("  scatter", lambda: sdf._scatter(m))
-        timed("  resolve band nodes", lambda: sdf._resolve(m))
+        timed("  scatter", lambda: (sdf._clear_keys(m, 1 - side, False), sdf._scatter(m, side)))
+        timed("  resolve band nodes", lambda: sdf._resolve(m, side))
         timed("  far-node signs", lambda: sdf._sweep_far_signs(m))
+        timed("refresh() (narrow, unmoved)", lambda: sdf.refresh(m))
         timed("set_vertices (upload)", lambda: sdf.layout.set_vertices(m, v))
 
         pick = rng.integers(0, len(f), size=args.queries)

@@ -6,7 +6,8 @@ fields with small per-mesh fields (node offset, lower corner, shape, spacing, ba
 compile once for any number of meshes.  Connectivity is fixed: its topology (edges, vertex rings) is
 computed once in numpy at construction; :meth:`MeshSDF.build` (m) recomputes everything else of mesh m
 from its current positions (the kernels get mesh m's face, vertex and node ranges), so a deforming mesh
-is refreshed by writing new positions and calling ``build(m)`` again, and the other meshes are untouched.
+is refreshed by writing new positions and calling ``refresh(m)`` (its narrow band only, below) or
+``build(m)`` again, and the other meshes are untouched.
 
 Grid of mesh m: nodes ``lower + spacing * (i, j, k)``, ``n = ceil((upper - lower) / spacing) + 1`` per
 axis (the last node at or beyond ``upper``), in the solid's body frame, stored in rows
@@ -47,6 +48,33 @@ Build of mesh m, all in Taichi:
    node before it.  This is exact because ``band >= spacing``: a grid segment that crosses
    the surface has both ends within ``spacing`` of it, i.e. both in the band.
 
+Narrow-band refresh (:meth:`MeshSDF.refresh`, a deforming mesh every step): its cost grows with
+the band, not with the grid.  Each mesh keeps the list of its band rows (two shared 1-D lists over
+all nodes, used in turn, rows ``node_begin ..`` of each, and a count per mesh and list), and between
+builds every key of a non-band node is empty.  The scatter appends a row to the new list when its
+``atomic_min`` finds the key empty (the first triangle to reach it: each row once), so a build
+never scans the grid for its band.  A refresh of mesh m then (a) empties the keys of the old list's
+rows only, (b) scatters as above, (c) resolves the new list only, (d) sets the far value at the old
+list's rows whose key stayed empty (they left the band), with the sign of their old phi, and
+(e) leaves every other node as it was: far, with its sign.  Steps 1-3 are those of a full build,
+so band nodes come out bit for bit as a full build makes them.
+
+Why the far signs stay right.  Let D be the largest vertex displacement since the previous build
+of mesh m (full or narrow), and let the vertices move along straight lines from there to now (the
+real path does not matter, only the two end states).  Every surface point, a barycentric blend of
+vertices, moves by at most D.  The winding number of a node x is an integer that changes only when
+the moving surface passes through x; if it did, at some instant a surface point sat on x, and it
+is now within D of x, so ``|phi(x)| <= D``.  A node that is far now has ``|phi| > band``; so with
+``D < band`` its sign is that of the previous build, which its state holds (far node) or its
+phi (band node: the exact sign), and by induction every far sign is right.  A refresh measures D
+on the device (the positions of the last build are kept) and refreshes narrowly only while
+``D < band - spacing``, else it builds in full.  The margin of one spacing stands for rounding (a
+far node's distance, computed in the working precision from the rounded vertices, exceeds band
+only up to rounding; one spacing is far above that), and costs nothing in practice: a mesh moves
+by less than a particle radius per step (CFL), while ``band - spacing`` is over a support radius
+(mesh solids: ``reach + margin``, solids/mesh_set.py).  The check is per build, not cumulative:
+a mesh that drifts far over many steps refreshes narrowly at every one.
+
 Each mesh must be closed (watertight, every edge shared by exactly two faces) and
 consistently oriented; the constructor raises a ``ValueError`` otherwise, and ``build(m)``
 raises if the enclosed volume is negative (faces oriented inward) or the mesh leaves its grid.
@@ -54,7 +82,7 @@ raises if the enclosed volume is negative (faces oriented inward) or the mesh le
 Queries (``@ti.func``, for kernels elsewhere, mesh index m at run time): :meth:`MeshSDF.sample`
 interpolates the node fields trilinearly (cheap, O(spacing^2) accurate); :meth:`MeshSDF.closest_feature`
 returns the exact distance to the mesh, its closest point, triangle and barycentrics.
-Memory: 96 bytes per node in f64 (56 in f32), plus the meshes.
+Memory: 104 bytes per node in f64 (64 in f32), plus the meshes.
 """
 from dataclasses import dataclass
 
@@ -255,7 +283,8 @@ class MeshSDF:
     mesh must stay strictly inside), the node spacing and the half-width of the band of exact distances,
     ``band >= spacing`` (queries within ``q`` of the surface need ``band >= q + spacing``, e.g.
     ``band = h + spacing``).  Node fields are 1-D over the nodes of all grids (:class:`MeshGrid` says
-    which rows are mesh m's); ``tri`` holds global triangle ids.  :meth:`build` (m) refreshes mesh m alone.
+    which rows are mesh m's); ``tri`` holds global triangle ids.  :meth:`build` (m) rebuilds mesh m alone,
+    :meth:`refresh` (m) the same in its narrow band (module docstring).
     """
 
     def __init__(self, layout, grids):
@@ -300,9 +329,10 @@ class MeshSDF:
         self.edge_normal = ti.Vector.field(3, real, num_edges)
         self.vertex_normal = ti.Vector.field(3, real, layout.num_vertices)
         self.face_reach = ti.field(real, num_faces)      # lateral reach of each face's scatter
-        self._mesh_lower = ti.Vector.field(3, real, ())  # bounding box of the mesh and its volume,
-        self._mesh_upper = ti.Vector.field(3, real, ())  # read back by build(check=True)
-        self._volume = ti.field(real, ())
+        self.built_vertices = ti.Vector.field(3, real, layout.num_vertices)   # positions of the last build
+        # bounding box of the mesh (0:3, 3:6), its volume (6) and the largest vertex displacement since
+        # the last build (7): read back in one piece by refresh and build(check=True)
+        self._measures = ti.field(real, 8)
 
         # per mesh: where its grid lies and which node rows are its
         self.grid_lower = ti.Vector.field(3, real, self.num_meshes)
@@ -329,6 +359,11 @@ class MeshSDF:
         self.bary = ti.Vector.field(3, real, n)
         self.normal = ti.Vector.field(3, real, n)
         self._key = ti.field(ti.i64, n)
+        # band lists, used in turn per mesh: list s of mesh m is band_rows[s, node_begin + i], i < band_count[m, s]
+        self.band_rows = ti.field(ti.i32, (2, n))
+        self.band_count = ti.field(ti.i32, (self.num_meshes, 2))
+        self._band_side = [0] * self.num_meshes      # the list holding mesh m's band now
+        self._band_listed = [False] * self.num_meshes  # keys and list match the node fields: refresh may be narrow
 
     @classmethod
     def around(cls, meshes, spacing: float, band: float, padding: float | None = None) -> "MeshSDF":
@@ -361,22 +396,70 @@ class MeshSDF:
         strictly inside its grid and encloses a positive volume, raising ValueError otherwise;
         ``check=False`` skips that host read for a caller who guarantees both.
         """
-        self._pseudo_normals(m)
         if check:
             self._measure(m)
-            g = self.grids[m]
-            lo, hi = self._mesh_lower.to_numpy(), self._mesh_upper.to_numpy()
-            volume = float(self._volume[None])
-            if np.any(lo <= g.lower) or np.any(hi >= g.upper):
-                raise ValueError(
-                    f"vertices (mesh {m}): the mesh (bounding box {lo} .. {hi}) must lie strictly inside the "
-                    f"grid {g.lower} .. {g.upper}; enlarge lower/upper (by band + spacing or more)")
-            if not volume > 0:
-                raise ValueError(f"vertices (mesh {m}): the mesh encloses a non-positive volume ({volume:.3g}): "
-                                 f"its faces point inward; reverse the winding (faces[:, ::-1])")
-        self._scatter(m)
-        self._resolve(m)
-        self._sweep_far_signs(m)
+            self._check(m, self._measures.to_numpy())
+        self._rebuild(m, narrow=False)
+
+    def refresh(self, m: int, check: bool = True) -> bool:
+        """Bring mesh m's grid up to its current vertices, in its narrow band where that is exact (module
+        docstring: a build of mesh m came before and no vertex moved by ``band - spacing`` or more since),
+        else by a full :meth:`build`.  Returns True for a narrow refresh.  Node fields equal a full build's.
+
+        One host read of 8 numbers (the displacement; with ``check``, also the bounding box and volume,
+        verified as in :meth:`build`); ``check=False`` suits a caller who sized the grid to hold every frame.
+        """
+        if not self._band_listed[m]:
+            self.build(m, check=check)
+            return False
+        self._measure(m)
+        measures = self._measures.to_numpy()
+        if check:
+            self._check(m, measures)
+        g = self.grids[m]
+        narrow = bool(measures[7] < g.band - g.spacing)
+        self._rebuild(m, narrow=narrow)
+        return narrow
+
+    def invalidate_band(self, m: int) -> None:
+        """Mesh m's node fields were written from elsewhere (e.g. loaded from a disk cache): its keys and band
+        list no longer match them, so its next :meth:`refresh` is a full build."""
+        self._band_listed[m] = False
+
+    def band_side(self, m: int) -> int:
+        """Which of the two band lists holds mesh m's band now (the other: the one before the last build)."""
+        return self._band_side[m]
+
+    def band_list(self, m: int) -> np.ndarray:
+        """Mesh m's band rows, local to its grid, sorted (a host read: tests, tools)."""
+        g, side = self.grids[m], self._band_side[m]
+        count = int(self.band_count[m, side])
+        return np.sort(self.band_rows.to_numpy()[side, g.node_begin:g.node_begin + count] - g.node_begin)
+
+    def _check(self, m: int, measures: np.ndarray) -> None:
+        g = self.grids[m]
+        lo, hi, volume = measures[0:3], measures[3:6], float(measures[6])
+        if np.any(lo <= g.lower) or np.any(hi >= g.upper):
+            raise ValueError(
+                f"vertices (mesh {m}): the mesh (bounding box {lo} .. {hi}) must lie strictly inside the "
+                f"grid {g.lower} .. {g.upper}; enlarge lower/upper (by band + spacing or more)")
+        if not volume > 0:
+            raise ValueError(f"vertices (mesh {m}): the mesh encloses a non-positive volume ({volume:.3g}): "
+                             f"its faces point inward; reverse the winding (faces[:, ::-1])")
+
+    def _rebuild(self, m: int, narrow: bool) -> None:
+        """Steps 1-4 of a full build, or the narrow refresh (module docstring); the band goes to the other list."""
+        old = self._band_side[m]
+        self._pseudo_normals(m)
+        self._clear_keys(m, old, narrow)
+        self._scatter(m, 1 - old)
+        self._resolve(m, 1 - old)
+        if narrow:
+            self._leave_band(m, old)
+        else:
+            self._sweep_far_signs(m)
+        self._band_side[m] = 1 - old
+        self._band_listed[m] = True
 
     # ------------------------------------------------------------------ per-build kernels (mesh m's ranges)
 
@@ -423,6 +506,7 @@ class MeshSDF:
                 corner = self.corners[s]
                 n += self.corner_angle[corner // 3][corner % 3] * self.face_normal[corner // 3]
             self.vertex_normal[v] = _safe_normalized(n)
+            self.built_vertices[v] = self.layout.vertices[v]     # the next refresh measures moves from here
         band, pad = self.grid_band[m], 1e-3 * self.grid_spacing[m]    # scatter prisms grown against rounding
         for t in range(f0, f1):
             # x - x* lies within theta_t of +-n_t (the widest angle between n_t and a face sharing
@@ -440,15 +524,21 @@ class MeshSDF:
 
     @ti.kernel
     def _measure(self, m: ti.i32):
-        self._mesh_lower[None] = ti.Vector([ti.math.inf, ti.math.inf, ti.math.inf])
-        self._mesh_upper[None] = -ti.Vector([ti.math.inf, ti.math.inf, ti.math.inf])
-        self._volume[None] = 0.0
+        for d in ti.static(range(3)):
+            self._measures[d] = ti.math.inf
+            self._measures[3 + d] = -ti.math.inf
+        self._measures[6] = 0.0
+        self._measures[7] = 0.0
         o = self.grid_lower[m]
         for t in range(self.layout.face_offset[m], self.layout.face_offset[m + 1]):
             a, b, c = self._corners(t)
-            self._volume[None] += (a - o).dot((b - o).cross(c - o)) / 6.0
-            ti.atomic_min(self._mesh_lower[None], ti.min(a, b, c))
-            ti.atomic_max(self._mesh_upper[None], ti.max(a, b, c))
+            self._measures[6] += (a - o).dot((b - o).cross(c - o)) / 6.0
+            lo, hi = ti.min(a, b, c), ti.max(a, b, c)
+            for d in ti.static(range(3)):
+                ti.atomic_min(self._measures[d], lo[d])
+                ti.atomic_max(self._measures[3 + d], hi[d])
+        for v in range(self.layout.vertex_offset[m], self.layout.vertex_offset[m + 1]):
+            ti.atomic_max(self._measures[7], (self.layout.vertices[v] - self.built_vertices[v]).norm())
 
     @ti.func
     def _clip_row(self, k0, k1, x0, u, c, spacing):
@@ -464,9 +554,21 @@ class MeshSDF:
         return k0, k1
 
     @ti.kernel
-    def _scatter(self, m: ti.i32):
-        for r in range(self.node_offset[m], self.node_offset[m + 1]):
-            self._key[r] = ti.i64(_KEY_EMPTY)
+    def _clear_keys(self, m: ti.i32, old: ti.i32, narrow: ti.template()):
+        """Empty mesh m's keys, all of them or (narrow) those of its band list ``old`` only (every other key
+        is empty between builds), and start the other list empty."""
+        base = self.node_offset[m]
+        if ti.static(narrow):
+            for i in range(self.band_count[m, old]):
+                self._key[self.band_rows[old, base + i]] = ti.i64(_KEY_EMPTY)
+        else:
+            for r in range(base, self.node_offset[m + 1]):
+                self._key[r] = ti.i64(_KEY_EMPTY)
+        self.band_count[m, 1 - old] = 0
+
+    @ti.kernel
+    def _scatter(self, m: ti.i32, new: ti.i32):
+        base = self.node_offset[m]
         origin, spacing, band = self.grid_lower[m], self.grid_spacing[m], self.grid_band[m]
         top = ti.cast(self.grid_shape[m] - 1, self._real)
         slab = band + 1e-3 * spacing
@@ -503,7 +605,8 @@ class MeshSDF:
                         key = (quantum << id_bits) | ti.cast(t - first, ti.i64)
                         r = self._row(m, ti.Vector([i, j, k]))
                         if key < self._key[r]:   # skip most atomics
-                            ti.atomic_min(self._key[r], key)
+                            if ti.atomic_min(self._key[r], key) == ti.i64(_KEY_EMPTY):   # r joins the band
+                                self.band_rows[new, base + ti.atomic_add(self.band_count[m, new], 1)] = r
 
     @ti.func
     def _pseudo_normal(self, t, feature):
@@ -533,41 +636,53 @@ class MeshSDF:
         return sign * dist, normal, p, bary, feature
 
     @ti.kernel
-    def _resolve(self, m: ti.i32):
+    def _resolve(self, m: ti.i32, side: ti.i32):
+        """The band nodes of mesh m (its list ``side``): exact closest point on the winning triangle, sign."""
         mask = (ti.i64(1) << self.id_bits[m]) - 1
-        first = self.layout.face_offset[m]
+        first, base = self.layout.face_offset[m], self.node_offset[m]
+        for i in range(self.band_count[m, side]):
+            r = self.band_rows[side, base + i]
+            t = first + ti.cast(self._key[r] & mask, ti.i32)
+            phi, normal, p, bary, _ = self._signed(m, self.node_position(m, r), t)
+            self.phi[r], self.normal[r], self.closest[r], self.bary[r] = phi, normal, p, bary
+            self.tri[r] = t
+            self.state[r] = BAND
+
+    @ti.func
+    def _set_far(self, m, r, outside):
+        """Node r of mesh m beyond the band, outside (1) or inside (0) the mesh."""
         far = self.grid_band[m] + self.grid_spacing[m]
-        for r in range(self.node_offset[m], self.node_offset[m + 1]):
-            key = self._key[r]
-            x = self.node_position(m, r)
-            if key != ti.i64(_KEY_EMPTY):
-                t = first + ti.cast(key & mask, ti.i32)
-                phi, normal, p, bary, _ = self._signed(m, x, t)
-                self.phi[r], self.normal[r], self.closest[r], self.bary[r] = phi, normal, p, bary
-                self.tri[r] = t
-                self.state[r] = BAND
-            else:   # far: the sweep sets the sign
-                self.phi[r] = far
-                self.normal[r] = x * 0.0
-                self.closest[r] = x
-                self.bary[r] = x * 0.0
-                self.tri[r] = -1
-                self.state[r] = FAR_OUTSIDE
+        x = self.node_position(m, r)
+        self.phi[r] = far if outside else -far
+        self.state[r] = FAR_OUTSIDE if outside else FAR_INSIDE
+        self.normal[r] = x * 0.0
+        self.closest[r] = x
+        self.bary[r] = x * 0.0
+        self.tri[r] = -1
 
     @ti.kernel
     def _sweep_far_signs(self, m: ti.i32):
+        """Full build: every node without a key is far, with the sign of the last band node before it on its z-line."""
         shape = self.grid_shape[m]
-        far = self.grid_band[m] + self.grid_spacing[m]
         for line in range(shape[0] * shape[1]):
             first = self._row(m, ti.Vector([line // shape[1], line % shape[1], 0]))
             outside = 1      # node k = 0 lies on the grid's face, outside the mesh
             for k in range(shape[2]):
                 r = first + k
-                if self.state[r] == BAND:
+                if self._key[r] != ti.i64(_KEY_EMPTY):
                     outside = 1 if self.phi[r] >= 0 else 0
-                elif outside == 0:
-                    self.phi[r] = -far
-                    self.state[r] = FAR_INSIDE
+                else:
+                    self._set_far(m, r, outside)
+
+    @ti.kernel
+    def _leave_band(self, m: ti.i32, old: ti.i32):
+        """Narrow refresh: rows of the old list ``old`` that no triangle reached left the band; they keep the
+        side of their old (exact) phi (module docstring)."""
+        base = self.node_offset[m]
+        for i in range(self.band_count[m, old]):
+            r = self.band_rows[old, base + i]
+            if self._key[r] == ti.i64(_KEY_EMPTY):
+                self._set_far(m, r, 1 if self.phi[r] >= 0 else 0)
 
     # ------------------------------------------------------------------ queries (ti.func)
 

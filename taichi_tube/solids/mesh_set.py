@@ -1,7 +1,8 @@
 """All triangle-mesh solids of a scene behind one query: narrow-band SDF grids (geometry/mesh_sdf.py) and
 per-vertex curvature (geometry/curvature.py) over one concatenated layout (geometry/mesh_layout.py), so
 one compiled build and one compiled query serve any number of meshes, and a refresh of mesh m (new
-vertices) rebuilds mesh m alone with the same kernels (:meth:`MeshSet.refresh`).
+vertices) rebuilds mesh m alone with the same kernels, after its first build only in its narrow band
+(where the surface was or now is; :meth:`MeshSet.refresh`, geometry/mesh_sdf.py).
 
 Per query point (mesh m, in the solid's body frame) it returns what the analytic shapes return,
 (phi, normal, closest, H, K, sharp), with phi > 0 on the fluid side, plus the closest triangle (global
@@ -26,9 +27,11 @@ kernel ball then misses the wall's gamma ramp, which reaches h / factor into the
 covers reach + margin + spacing, so the exact search finds the closest triangle wherever rho_B != 0.
 
 ``boundary_values: grid`` (the paper's large-scene mode) also caches the Tube Map value and its
-gradient at the grid nodes on each refresh, and particles read them by cubic Hermite interpolation
-(values and gradients at the 8 cell corners): rho_B falls by about 1 over h/2, too steep for
-trilinear (errs by ~0.2 on cells of h/2) or Catmull-Rom (~6e-2) interpolation of values alone.
+gradient at the grid nodes on each refresh (a narrow one: at the band nodes and those that left the
+band; far nodes keep theirs, which depend on their own +-far alone), and particles read them by cubic
+Hermite interpolation (values and gradients at the 8 cell corners): rho_B falls by about 1 over h/2,
+too steep for trilinear (errs by ~0.2 on cells of h/2) or Catmull-Rom (~6e-2) interpolation of values
+alone.
 Such a particle needs no exact closest-triangle search: :meth:`MeshSet.sample` gives its phi and
 normal from the grid (trilinear), :meth:`MeshSet.cached_value` its rho_B and gradient.
 
@@ -38,6 +41,7 @@ from it on load (milliseconds), so they always match the boundary's Tube Maps fu
 """
 import hashlib
 import pathlib
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,7 +51,7 @@ from taichi_tube import runtime
 from taichi_tube.geometry.curvature import MeshCurvature
 from taichi_tube.geometry.mesh_features import DEFAULT_SHARP_ANGLE_DEG, sharp_features
 from taichi_tube.geometry.mesh_layout import MeshLayout, write_rows
-from taichi_tube.geometry.mesh_sdf import FEATURE_EDGE, FEATURE_VERTEX, MeshSDF
+from taichi_tube.geometry.mesh_sdf import BAND, FEATURE_EDGE, FEATURE_VERTEX, MeshSDF
 
 CACHE_VERSION = 2
 BOUNDARY_VALUES = ("per_particle", "grid")
@@ -103,6 +107,18 @@ def _hermite(t, corner: ti.template()):
             psi[d] = u * u * u - u * u
             dpsi[d] = 3.0 * u * u - 2.0 * u
     return phi, dphi, psi, dpsi
+
+
+def _lap(timings, part, start):
+    """With a ``timings`` dict: synchronise, add the seconds since ``start`` to ``timings[part]`` (none for
+    part None) and return the time now; without: nothing."""
+    if timings is None:
+        return start
+    ti.sync()
+    now = time.perf_counter()
+    if part is not None:
+        timings[part] = timings.get(part, 0.0) + now - start
+    return now
 
 
 def default_cache_dir() -> pathlib.Path:
@@ -180,6 +196,7 @@ class MeshSet:
         for m, v in enumerate(self._vertices_np):
             self.set_vertices(m, v)
         self.refreshes = [0] * m_count
+        self.narrow_refreshes = [0] * m_count       # of them, in the narrow band (MeshSDF.refresh)
         self.log = [f"mesh '{n}': not built yet" for n in self.names]
 
     @property
@@ -201,14 +218,25 @@ class MeshSet:
                              f"got shape {v.shape}")
         write_rows(self.vertex_velocity, int(self.layout.vertex_begin[m]), v.astype(runtime.np_real()))
 
-    def refresh(self, m: int, check: bool = True) -> None:
-        """Rebuild mesh m's SDF grid and curvature (and node values) from its current vertices."""
-        self.sdf.build(m, check=check)
+    def refresh(self, m: int, check: bool = True, timings: dict | None = None) -> None:
+        """Bring mesh m's SDF grid, curvature (and node values) up to its current vertices: after a first
+        build, only the narrow band where the surface was or now is, while that is exact (MeshSDF.refresh:
+        no vertex moved by band - spacing or more since the last refresh), else everything.
+
+        ``check``: see MeshSDF.refresh (False for a caller that sized the grid to hold every frame).
+        ``timings``: when given, seconds are added to its "sdf", "curvature" and "values" entries, with a
+        ti.sync() between the parts (only then)."""
+        clock = _lap(timings, None, 0.0)
+        narrow = self.sdf.refresh(m, check=check)
+        clock = _lap(timings, "sdf", clock)
         self.curvature.compute(m)
+        clock = _lap(timings, "curvature", clock)
         if self.grid_values[m]:
-            self._fill_node_values(m)
+            self._fill_node_values(m, narrow=narrow)
+            _lap(timings, "values", clock)
         self.refreshes[m] += 1
-        self._log(m, "built")
+        self.narrow_refreshes[m] += int(narrow)
+        self._log(m, "refreshed in its narrow band" if narrow else "built")
 
     def prepare(self, cache_dir=None) -> None:
         """Build every mesh once: from the disk cache where its spec allows (``cache``), else refresh."""
@@ -264,6 +292,7 @@ class MeshSet:
                     arrays["tri"] = np.where(arrays["tri"] >= 0, arrays["tri"] + face_base, -1).astype(np.int32)
                     for name, (field, first, _) in rows.items():
                         write_rows(field, first, arrays[name])
+                    self.sdf.invalidate_band(m)
                     if self.grid_values[m]:
                         self._fill_node_values(m)
                     self._log(m, "loaded from the disk cache")
@@ -357,20 +386,52 @@ class MeshSet:
         """(tri, bary) of the closest point of the grid node nearest x (for surface_velocity without a search)."""
         return self.sdf.nearest_node_feature(m, x)
 
+    def _fill_node_values(self, m: int, narrow: bool = False) -> None:
+        """node_rho, node_grad of grid-value mesh m at every node, or (``narrow``: right after a narrow
+        refresh of its grid) at the rows whose value can have changed."""
+        self._fill_values(m, self.sdf.band_side(m), int(narrow))
+
     @ti.kernel
-    def _fill_node_values(self, m: ti.i32):
-        first, rows = self.sdf.node_offset[m], self.value_offset[m]
-        for r in range(first, self.sdf.node_offset[m + 1]):
-            x = self.sdf.node_position(m, r)
-            phi, normal, closest, H, K, sharp, tri, bary = self.query(m, x)
-            value, grad = 0.0 * phi, 0.0 * x
-            if phi < self.reach:        # far nodes inside the solid too: the full value, no gradient
-                if sharp:
-                    H, K = 0.0 * H, 0.0 * K
-                value, slope = self.evaluate(phi, H, K, self.h)
-                grad = slope * normal
-            self.node_rho[rows + r - first] = value
-            self.node_grad[rows + r - first] = grad
+    def _fill_values(self, m: ti.i32, side: ti.i32, narrow: ti.i32):
+        """Rows: all of mesh m's, or (narrow) its band list ``side``, then the rows of the list before
+        that left the band.  A far node's value depends on its own phi alone (+-far seen from the fluid:
+        0 beyond the reach; the value there where the solid is, with no gradient: far nodes carry no
+        normal), so the nodes that stayed far keep theirs."""
+        sdf = self.sdf
+        first = sdf.node_offset[m]
+        fresh, before = sdf.band_count[m, side], sdf.band_count[m, 1 - side]
+        count = ti.select(narrow, fresh + before, sdf.node_offset[m + 1] - first)
+        for i in range(count):
+            r = first + i
+            if narrow:
+                if i < fresh:
+                    r = sdf.band_rows[side, first + i]
+                else:
+                    r = sdf.band_rows[1 - side, first + i - fresh]
+                    if sdf.state[r] == BAND:
+                        r = -1                      # still in the band: done with the new list
+            if r >= 0:
+                self._fill_node_value(m, r)
+
+    @ti.func
+    def _fill_node_value(self, m, r):
+        """node_rho, node_grad at node r of mesh m: the Tube Map value of the query there (band nodes), or
+        of the node's own +-far seen from the fluid with no gradient (far nodes carry no normal; a query at
+        a node would blend in its neighbours by the rounding of its cell coordinates)."""
+        x = self.sdf.node_position(m, r)
+        phi = self.sign[m] * self.sdf.phi[r]
+        normal, H, K = 0.0 * x, 0.0 * phi, 0.0 * phi
+        if self.sdf.state[r] == BAND:
+            phi, normal, _, H, K, sharp, _, _ = self.query(m, x)
+            if sharp:
+                H, K = 0.0 * H, 0.0 * K
+        value, grad = 0.0 * phi, 0.0 * x
+        if phi < self.reach:
+            value, slope = self.evaluate(phi, H, K, self.h)
+            grad = slope * normal
+        rows = self.value_offset[m] - self.sdf.node_offset[m]
+        self.node_rho[rows + r] = value
+        self.node_grad[rows + r] = grad
 
     @ti.func
     def cached_value(self, m, x):
