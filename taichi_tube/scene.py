@@ -121,5 +121,5 @@ def build(scene) -> Parts:
         skipped.append("viscosity: none")
     if not scene.simulation.solver.divergence_solver:
         skipped.append("divergence solver: disabled in the scene")
-    return Parts(particles, grid, solids, motions, rigid, deforming, boundary, Coupler(boundary, solids), solver, viscosity,
-                 skipped)
+    return Parts(particles, grid, solids, motions, rigid, deforming, boundary, Coupler(boundary, solids), solver,
+                 viscosity, skipped)

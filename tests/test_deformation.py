@@ -263,7 +263,8 @@ def test_sequence_with_another_topology_names_the_file(tmp_path):
     ("[]", ICOSPHERE, "", "solids[1].deformation", "at least 1"),
     ("{sequence: {files: frames, fps: 10}}", ICOSPHERE, "", "solids[1].deformation.sequence",
      "exactly one of file"),
-    (PULSATE, ICOSPHERE, "    dynamic: {density: 500}\n", "solids[1].deformation", "give one of deformation and dynamic"),
+    (PULSATE, ICOSPHERE, "    dynamic: {density: 500}\n", "solids[1].deformation",
+     "give one of deformation and dynamic"),
 ])
 def test_bad_deformations_name_the_key(tmp_path, deformation, mesh, extra, where, fix):
     problems = config_error(scene_file(tmp_path, deformation, mesh, extra))

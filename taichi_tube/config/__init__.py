@@ -16,8 +16,9 @@ A :class:`ConfigError` message names the file, the key path (``solids[1].radius`
       simulation.end_tme: unknown key; did you mean 'end_time'?
 
 Modules: ``base`` (model base, value types), ``motion``, ``deformation`` (a mesh solid's deformers
-or mesh sequence), ``solids`` (analytic solids), ``mesh`` (the mesh solid), ``schema`` (:class:`Scene`, its sections and derived values), ``loading``
-(YAML and overrides), ``key_paths``, ``errors`` (messages), ``summary`` (:func:`validate`).
+or mesh sequence), ``solids`` (analytic solids), ``mesh`` (the mesh solid), ``schema``
+(:class:`Scene`, its sections and derived values), ``loading`` (YAML and overrides), ``key_paths``,
+``errors`` (messages), ``summary`` (:func:`validate`).
 """
 from taichi_tube.config.errors import ConfigError
 from taichi_tube.config.loading import load_scene

@@ -20,8 +20,10 @@ class DeformingMeshes:
         self.names = [solids.names[o] for o in self.solids]
         self.models = [solids.configs[o].deformation_model() for o in self.solids]
         self.mesh = [solids.mesh_of[o] for o in self.solids]
+        self.meshes = solids.meshes
         self.refreshes = [0] * len(self.solids)
         self.refresh_seconds = [0.0] * len(self.solids)       # MeshSet.refresh
+        self.refresh_parts = [{} for _ in self.solids]        # its "sdf", "curvature", "values" seconds
         self.deform_seconds = [0.0] * len(self.solids)        # vertices, velocities, upload
         self.max_surface_speed = 0.0
 
@@ -30,7 +32,7 @@ class DeformingMeshes:
 
     def advance(self, solids, t: float) -> None:
         """Vertices and velocities of every deforming mesh at time t, uploaded and refreshed."""
-        meshes = solids.meshes
+        meshes = self.meshes
         speed = 0.0
         for k, (o, m, model) in enumerate(zip(self.solids, self.mesh, self.models)):
             start = time.perf_counter()
@@ -43,7 +45,7 @@ class DeformingMeshes:
             world = v @ R.T + np.cross(angular, x @ R.T) + linear       # R v_b + w x (p - c) + c_dot
             speed = max(speed, float(np.sqrt(np.max(np.einsum("ij,ij->i", world, world)))))
             middle = time.perf_counter()
-            meshes.refresh(m, check=False)        # finite, outward (set_vertices) and inside its grid (above)
+            meshes.refresh(m, check=False, timings=self.refresh_parts[k])     # checked: set_vertices, above
             self.deform_seconds[k] += middle - start
             self.refresh_seconds[k] += time.perf_counter() - middle
             self.refreshes[k] += 1
@@ -57,12 +59,21 @@ class DeformingMeshes:
                              f"[0, simulation.end_time]; run no longer than simulation.end_time, or raise it")
 
     def summary(self) -> dict:
-        """Per deforming solid: what deforms it, refreshes run and their seconds (for the manifest)."""
+        """Per deforming solid: what deforms it, refreshes run (and how many only in the narrow band)
+        and their seconds, for the manifest."""
         return {name: {"deformation": self.models[k].describe(), "refreshes": self.refreshes[k],
-                       "refresh_s": round(self.refresh_seconds[k], 6), "vertices_s": round(self.deform_seconds[k], 6)}
+                       "narrow_refreshes": self.meshes.narrow_refreshes[self.mesh[k]],
+                       "refresh_s": round(self.refresh_seconds[k], 6),
+                       "refresh_parts_s": {part: round(t, 6) for part, t in self.refresh_parts[k].items()},
+                       "vertices_s": round(self.deform_seconds[k], 6)}
                 for k, name in enumerate(self.names)}
 
     def log_lines(self) -> list[str]:
-        return [f"deforming mesh {name!r} ({self.models[k].describe()}): {self.refreshes[k]} refreshes in "
-                f"{self.refresh_seconds[k]:.3g} s, vertices and velocities {self.deform_seconds[k]:.3g} s"
-                for k, name in enumerate(self.names)]
+        lines = []
+        for k, name in enumerate(self.names):
+            parts = ", ".join(f"{part} {t:.3g} s" for part, t in self.refresh_parts[k].items())
+            lines.append(f"deforming mesh {name!r} ({self.models[k].describe()}): {self.refreshes[k]} refreshes "
+                         f"({self.meshes.narrow_refreshes[self.mesh[k]]} in the narrow band) in "
+                         f"{self.refresh_seconds[k]:.3g} s ({parts}), vertices and velocities "
+                         f"{self.deform_seconds[k]:.3g} s")
+        return lines
