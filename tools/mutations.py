@@ -53,7 +53,7 @@ MUTATIONS = [
                            "(the model itself: the solids' contacts scaled alike)", (
         Patch(TUBE_MAPS, "value, slope = self.evaluate(s.phi, H, K, self.h)\n",
               "value, slope = self.evaluate(s.phi, H, K, self.h)\n"
-              "                    value, slope = 1.3 * value, 1.3 * slope\n"),
+              "                value, slope = 1.3 * value, 1.3 * slope\n"),
         Patch(TUBE_MAPS, "g_a, g_b = -dc_da * a.normal, -dc_db * b.normal\n",
               "c, dc_da, dc_db = 1.3 * c, 1.3 * dc_da, 1.3 * dc_db\n"
               "                        g_a, g_b = -dc_da * a.normal, -dc_db * b.normal\n"),
