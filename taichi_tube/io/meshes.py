@@ -285,8 +285,14 @@ def winding_number(vertices, faces, points, chunk: int = 1 << 18) -> np.ndarray:
 
 
 def contains(vertices, faces, points) -> np.ndarray:
-    """Bool per point: inside the closed, outward mesh (winding number > 1/2)."""
-    return winding_number(vertices, faces, points) > 0.5
+    """Bool per point: inside the closed, outward mesh (winding number > 1/2). Only the points in the
+    mesh's bounding box are tested (the winding number costs points x faces)."""
+    vertices, points = np.asarray(vertices, dtype=np.float64), np.asarray(points, dtype=np.float64)
+    inside = np.zeros(len(points), dtype=bool)
+    boxed = np.all((points >= vertices.min(axis=0)) & (points <= vertices.max(axis=0)), axis=1)
+    if np.any(boxed):
+        inside[boxed] = winding_number(vertices, faces, points[boxed]) > 0.5
+    return inside
 
 
 # ----------------------------------------------------------------------------- procedural
