@@ -386,4 +386,10 @@ def test_pulsating_sphere_run_refreshes_every_step_and_keeps_the_fluid_out(tmp_p
     radius = 0.08 * (1 + 0.25 * np.sin(2 * np.pi * 4 * last_refresh))
     center = np.array([0.24 + 0.2 * last_refresh, 0.14, 0.24])
     assert np.min(np.linalg.norm(x - center, axis=1)) > radius
+    surface = sim.parts.solids.surface(1, 1.0)                   # what export writes: the deformed sphere
+    assert sim.parts.solids.changes(1)
+    np.testing.assert_allclose(np.linalg.norm(surface.vertices - center, axis=1), radius, rtol=1e-9)
+    radial = 0.08 * 0.25 * 2 * np.pi * 4 * np.cos(2 * np.pi * 4 * last_refresh)
+    normal = (surface.vertices - center) / radius
+    np.testing.assert_allclose(surface.point_data["velocity"], [0.2, 0, 0] + radial * normal, atol=1e-9)
     assert sim.timings["geometry"] > 0
