@@ -213,6 +213,8 @@ def test_manifest_has_the_summary_leak_counts_and_outputs(result):
                    "solid_paddle": {"pvd": "solid_paddle.pvd", "frames": 4}}}
     assert (f"{summary['pushed_out_particles']} particle moves by the push-out, {inside} particles inside "
             f"solids at the end") in result.log[-1]
+    # the rotating ball is rigid in its body frame: built once, never rebuilt (and the log says so)
+    assert any("mesh 'ball'" in line and "never rebuilt" in line for line in manifest["skipped"])
 
 
 def independent_inside(x, t):

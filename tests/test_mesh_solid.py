@@ -2,15 +2,12 @@
 curvature at the closest point, grid-cached Tube Map values, containers, several meshes in shared fields
 (each answers as it would alone; refreshing one leaves the others untouched), grid mode in the boundary,
 rigid motion in the body frame, the disk cache, and a mesh scene end to end."""
-import json
 
-import meshio
 import numpy as np
 import pytest
 import taichi as ti
 
 from taichi_tube import config
-from taichi_tube.__main__ import main
 from taichi_tube.boundary import tube
 from taichi_tube.io.meshes import procedural_mesh
 from taichi_tube.reference import ground_truth as gt
@@ -329,16 +326,6 @@ output: {{fps: 200}}
     path = tmp_path / "mesh_scene.yaml"
     path.write_text(text)
     return path
-
-
-def test_mesh_scene_runs_end_to_end_and_exports_the_solid(tmp_path):
-    out = tmp_path / "out"
-    assert main(["run", str(mesh_scene(tmp_path)), "--out", str(out), "--steps", "5", "--no-progress"]) == 0
-    ball = meshio.read(sorted(out.glob("solid_ball_*.vtu"))[0])
-    assert len(ball.points) > 100 and len(ball.cells_dict["triangle"]) > 100
-    assert len(meshio.read(sorted(out.glob("fluid_*.vtu"))[-1]).points) > 0
-    manifest = json.loads((out / "manifest.json").read_text())
-    assert any("mesh 'ball'" in line and "never rebuilt" in line for line in manifest["skipped"])
 
 
 def test_moving_mesh_is_queried_in_its_body_frame_and_cached_on_disk(tmp_path):

@@ -10,7 +10,7 @@ is empty and every mesh grid is built in both; cold - warm is then the compile t
 (user + system) of its process: on a shared machine the CPU time is the steadier measure of compile work.
 Scenes: a box tank with a fluid block and N different procedural meshes (icosphere, torus, capsule,
 cylinder) on its floor, f64 (the tests' precision), N steps through the CLI.  The smoke test is
-tests/test_mesh_solid.py::test_mesh_scene_runs_end_to_end_and_exports_the_solid (pytest, 5 steps).
+SMOKE_TEST (pytest): a short mesh scene run end to end with export.
 Seconds of the whole subprocess (Python start and imports included, about 2 s).
 """
 import argparse
@@ -23,7 +23,10 @@ import tempfile
 import time
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-SMOKE_TEST = "tests/test_mesh_solid.py::test_mesh_scene_runs_end_to_end_and_exports_the_solid"
+# The mesh smoke test: a short mesh scene run end to end with export (6 steps). Checkouts older than
+# tests/test_export.py had tests/test_mesh_solid.py::test_mesh_scene_runs_end_to_end_and_exports_the_solid
+# (5 steps): set this to that for such a baseline.
+SMOKE_TEST = "tests/test_export.py"
 MESHES = [
     "{kind: icosphere, radius: 0.08, subdivisions: 3}",
     "{kind: torus, major_radius: 0.08, minor_radius: 0.03, sections: [48, 24]}",
@@ -81,7 +84,7 @@ def cases(num_meshes, steps, tmp):
         yield (f"{n} mesh solid{'s' if n > 1 else ''}, {steps} steps",
                [sys.executable, "-m", "taichi_tube", "run", str(scene), "--steps", str(steps), "--out", str(out),
                 "--no-progress"])
-    yield "smoke test (pytest, 5 steps)", [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", SMOKE_TEST]
+    yield "smoke test (pytest)", [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", SMOKE_TEST]
 
 
 def main(argv=None):
