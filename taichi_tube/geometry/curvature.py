@@ -274,33 +274,40 @@ class MeshCurvature:
     @ti.func
     def _fit(self, i):
         """Least-squares quadric over the k-ring of vertex i in the frame (t1, t2, n_i); (H, K).
-        Ring vertices with n_j . n_i <= 0 are left out unless fewer than N_COEFF remain."""
-        vertices = ti.static(self.layout.vertices)
+        Ring vertices with n_j . n_i <= 0 are left out unless fewer than N_COEFF remain.
+
+        One pass over the ring: the normal equations are summed in unscaled coordinates and scaled
+        afterwards to a unit RMS radius s (rows (u^2, uv, v^2, u, v) / (s^2, s^2, s^2, s, s): M -> D M D,
+        r -> D r / s with D = diag(1/s^2, 1/s^2, 1/s^2, 1/s, 1/s)), so the Cholesky solve sees O(1) numbers."""
         n = self.normal[i]
+        begin, end = self._ring_ptr[i], self._ring_ptr[i + 1]
+        normal_matrix, rhs, count, r2 = self._normal_equations(i, n, begin, end, 0)
+        if count < N_COEFF:
+            normal_matrix, rhs, count, r2 = self._normal_equations(i, n, begin, end, 1)
+        inv_scale = 1.0 / ti.sqrt(r2 / count)                    # unit RMS radius
+        d = ti.Vector([inv_scale * inv_scale, inv_scale * inv_scale, inv_scale * inv_scale, inv_scale, inv_scale])
+        x = solve_spd(normal_matrix * d.outer_product(d), rhs * d * inv_scale)
+        # scaled fit w/s = a'(u/s)^2 + d'(u/s) + ...: quadratic coefficients carry 1/s, linear ones not
+        return graph_curvature(x[0] * inv_scale, x[1] * inv_scale, x[2] * inv_scale, x[3], x[4])
+
+    @ti.func
+    def _normal_equations(self, i, n, begin, end, use_all):
+        """Unscaled normal equations of the quadric fit over vertex i's ring (only the vertices whose normal
+        faces n's side unless ``use_all``), with the count and sum of squared distances of those used."""
+        vertices = ti.static(self.layout.vertices)
         t1, t2 = tangent_frame(n)
         p = vertices[i]
-        begin, end = self._ring_ptr[i], self._ring_ptr[i + 1]
-        facing, facing_r2, all_r2 = 0, 0.0 * p[0], 0.0 * p[0]
-        for s in range(begin, end):
-            j = self._ring_idx[s]
-            d2 = (vertices[j] - p).norm_sqr()
-            all_r2 += d2
-            if self.normal[j].dot(n) > 0.0:
-                facing += 1
-                facing_r2 += d2
-        use_all = facing < N_COEFF
-        count = ti.select(use_all, end - begin, facing)
-        inv_scale = 1.0 / ti.sqrt(ti.select(use_all, all_r2, facing_r2) / count)  # unit RMS radius
         normal_matrix = ti.Matrix.zero(float, N_COEFF, N_COEFF)
         rhs = ti.Vector.zero(float, N_COEFF)
+        count, r2 = 0, 0.0 * p[0]
         for s in range(begin, end):
             j = self._ring_idx[s]
             if use_all or self.normal[j].dot(n) > 0.0:
-                q = (vertices[j] - p) * inv_scale
+                q = vertices[j] - p
                 u, v = q.dot(t1), q.dot(t2)
                 row = ti.Vector([u * u, u * v, v * v, u, v])
                 normal_matrix += row.outer_product(row)
                 rhs += row * q.dot(n)
-        x = solve_spd(normal_matrix, rhs)
-        # scaled fit w/s = a'(u/s)^2 + d'(u/s) + ...: quadratic coefficients carry 1/s, linear ones not
-        return graph_curvature(x[0] * inv_scale, x[1] * inv_scale, x[2] * inv_scale, x[3], x[4])
+                count += 1
+                r2 += q.norm_sqr()
+        return normal_matrix, rhs, count, r2

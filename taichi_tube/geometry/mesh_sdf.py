@@ -37,7 +37,9 @@ Build of mesh m, all in Taichi:
    a degenerate fan.  So x - x* is within the widest angle theta_t between n_t and a face
    sharing a vertex with t: x lies in the prism |n_t . (x - a)| <= band, at most
    ``band sin(theta_t)`` beside t (``face_reach``; ``band`` where theta_t >= 90 degrees, as at
-   a box's corners).  On a 50k-face torus this visits ~4 nodes per triangle instead of the
+   a box's corners).  theta_t is bounded through the vertices (triangle inequality on the sphere
+   of directions): a face sharing vertex v with t is within alpha_v of the pseudo-normal n_v,
+   alpha_v the widest angle between n_v and v's faces, so theta_t <= max_v (angle(n_t, n_v) + alpha_v).  On a 50k-face torus this visits ~4 nodes per triangle instead of the
    ~140 within band of it, with identical results (tests compare every band node with brute
    force on rough and sharp meshes);
 3. per band node: exact closest point (Ericson 2005, §5.1.5) on the winning triangle; the
@@ -362,6 +364,7 @@ class MeshSDF:
         self.edge_normal = ti.Vector.field(3, real, num_edges)
         self.vertex_normal = ti.Vector.field(3, real, layout.num_vertices)
         self.face_reach = ti.field(real, num_faces)      # lateral reach of each face's scatter
+        self.vertex_cone = ti.field(real, layout.num_vertices)   # cos of the widest angle n_v to v's faces
         self.built_vertices = ti.Vector.field(3, real, layout.num_vertices)   # positions of the last build
         # bounding box of the mesh (0:3, 3:6), its volume (6) and the largest vertex displacement since
         # the last build (7): read back in one piece by refresh and build(check=True)
@@ -548,21 +551,31 @@ class MeshSDF:
             for s in range(self.corner_offsets[v], self.corner_offsets[v + 1]):
                 corner = self.corners[s]
                 n += self.corner_angle[corner // 3][corner % 3] * self.face_normal[corner // 3]
-            self.vertex_normal[v] = _safe_normalized(n)
+            n = _safe_normalized(n)
+            cos_alpha = 1.0 + 0.0 * n[0]          # alpha_v: the widest angle between n_v and v's faces
+            for s in range(self.corner_offsets[v], self.corner_offsets[v + 1]):
+                cos_alpha = ti.min(cos_alpha, n.dot(self.face_normal[self.corners[s] // 3]))
+            self.vertex_normal[v] = n
+            self.vertex_cone[v] = cos_alpha
             self.built_vertices[v] = self.layout.vertices[v]     # the next refresh measures moves from here
         band, pad = self.grid_band[m], 1e-3 * self.grid_spacing[m]    # scatter prisms grown against rounding
         for t in range(f0, f1):
-            # x - x* lies within theta_t of +-n_t (the widest angle between n_t and a face sharing
-            # a vertex with t; module docstring), so x is within band sin(theta_t) of t beside it
+            # x - x* lies within theta_t of +-n_t (module docstring), theta_t <= angle(n_t, n_v) + alpha_v
+            # over t's vertices v, so x is within band sin(theta_t) of t beside it
             n = self.face_normal[t]
-            cos_min = 1.0 + 0.0 * n[0]
-            for k in range(3):
+            cos_theta = 1.0 + 0.0 * n[0]
+            for k in ti.static(range(3)):
                 v = self.layout.faces[t][k]
-                for s in range(self.corner_offsets[v], self.corner_offsets[v + 1]):
-                    cos_min = ti.min(cos_min, n.dot(self.face_normal[self.corners[s] // 3]))
+                cos_a = ti.min(ti.max(n.dot(self.vertex_normal[v]), -1.0), 1.0)
+                cos_b = ti.min(ti.max(self.vertex_cone[v], -1.0), 1.0)
+                # cos(a + b), a and b in [0, pi]; a + b >= pi/2 gives cos <= 0 (reach = band)
+                cos_sum = cos_a * cos_b - ti.sqrt((1.0 - cos_a * cos_a) * (1.0 - cos_b * cos_b))
+                if cos_a < 0.0 or cos_b < 0.0:
+                    cos_sum = -1.0
+                cos_theta = ti.min(cos_theta, cos_sum)
             reach = band
-            if cos_min > 0:
-                reach *= ti.sqrt(ti.max(1.0 - cos_min * cos_min, 0.0))
+            if cos_theta > 0:
+                reach *= ti.sqrt(ti.max(1.0 - cos_theta * cos_theta, 0.0))
             self.face_reach[t] = reach + pad
 
     @ti.kernel
@@ -576,12 +589,12 @@ class MeshSDF:
         for t in range(self.layout.face_offset[m], self.layout.face_offset[m + 1]):
             a, b, c = self._corners(t)
             self._measures[6] += (a - o).dot((b - o).cross(c - o)) / 6.0
-            lo, hi = ti.min(a, b, c), ti.max(a, b, c)
-            for d in ti.static(range(3)):
-                ti.atomic_min(self._measures[d], lo[d])
-                ti.atomic_max(self._measures[3 + d], hi[d])
         for v in range(self.layout.vertex_offset[m], self.layout.vertex_offset[m + 1]):
-            ti.atomic_max(self._measures[7], (self.layout.vertices[v] - self.built_vertices[v]).norm())
+            x = self.layout.vertices[v]
+            for d in ti.static(range(3)):
+                ti.atomic_min(self._measures[d], x[d])
+                ti.atomic_max(self._measures[3 + d], x[d])
+            ti.atomic_max(self._measures[7], (x - self.built_vertices[v]).norm())
 
     @ti.func
     def _row_plane(self, u, c, origin, spacing):
