@@ -95,6 +95,8 @@ def build(scene) -> Parts:
     motions = PrescribedMotions(scene.solids)
     motions.advance(solids, 0.0, every=True)
     boundary = make_boundary(b, particles, solids, h)
+    if solids.meshes is not None and not boundary.uses_curvature:
+        solids.meshes.fit_curvature = False
     solver = DFSPH(particles, grid, boundary, scene.simulation.solver)
     skipped = list(solids.mesh_log)
     if left_out:
@@ -119,6 +121,8 @@ def build(scene) -> Parts:
         skipped.append("geometry refresh: no prescribed deformation" + (
             " (soft surfaces are refreshed in the soft_surface phase)" if soft is not None
             else ", mesh grids are never rebuilt"))
+    if solids.meshes is not None and not boundary.uses_curvature and (deforming is not None or soft is not None):
+        skipped.append(f"mesh curvature: boundary.method {boundary.name} reads no H, K; mesh refreshes fit none")
     if not motions.any_moving:
         motions = None
         skipped.append("solid motion: no solid has a prescribed motion, poses set once"

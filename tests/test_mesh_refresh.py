@@ -126,3 +126,28 @@ def test_mesh_set_narrow_refreshes_equal_full_builds(mesh_twins):
         assert_same_nodes(meshes.sdf, narrow_fields, full_fields, pose)
     assert set(timings) == {"sdf", "curvature", "values"} and all(t > 0 for t in timings.values())
     assert meshes.narrow_refreshes == [7, 0]
+
+
+def test_curvature_fit_skipped_only_when_asked(mesh_twins):
+    """fit_curvature False (a boundary method that reads no H, K): a refresh keeps H and K but renews the
+    normals; True again: H and K follow the scaling (the quadric fit is scale-covariant: scaled by 1.2,
+    H / 1.2 and K / 1.44 at every vertex)."""
+    meshes = mesh_twins
+    meshes.set_vertices(0, CENTRE + SPHERE.vertices)
+    meshes.refresh(0)
+    H_before, K_before, _ = meshes.curvature.to_numpy(0)
+    try:
+        meshes.fit_curvature = False
+        meshes.set_vertices(0, CENTRE + 1.2 * SPHERE.vertices)
+        meshes.refresh(0)
+        H, K, normal = meshes.curvature.to_numpy(0)
+        np.testing.assert_array_equal(H, H_before)
+        np.testing.assert_array_equal(K, K_before)
+        meshes.fit_curvature = True
+        meshes.refresh(0)
+        H, K, _ = meshes.curvature.to_numpy(0)
+        np.testing.assert_allclose(H, H_before / 1.2, rtol=1e-3)
+        np.testing.assert_allclose(K, K_before / 1.44, rtol=2e-3)
+        assert np.all(np.abs(H_before - 1.0) < 0.05)            # a unit sphere before
+    finally:
+        meshes.fit_curvature = True

@@ -40,6 +40,9 @@ class BoundaryMethod:
     #: shifted into the solid by boundary.wall_offset, boundary/tube.py). A particle in that layer is
     #: still on the fluid side of the model's wall, which pushes it back; push-out acts beyond it.
     inside_depth = 0.0
+    #: Whether the method reads the meshes' H and K (SolidSet.query): only then does a mesh refresh
+    #: fit the curvature (scene.py sets MeshSet.fit_curvature from it; the normals are refreshed always).
+    uses_curvature = False
 
     def __init__(self, particles, solids, support_radius):
         self.p = particles

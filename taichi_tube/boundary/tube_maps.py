@@ -25,6 +25,7 @@ class TubeMapsBoundary(BoundaryMethod):
     """
 
     name = "tube_maps"
+    uses_curvature = True
 
     def __init__(self, particles, solids, support_radius, order=2, curvature_threshold=1.0, factor=5.0,
                  wall_offset=0.0):

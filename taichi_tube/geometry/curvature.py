@@ -220,13 +220,15 @@ class MeshCurvature:
         self._corner_ptr.from_numpy(corner_ptr.astype(np.int32))
         self._corner_others.from_numpy(corner_others.astype(np.int32))
 
-    def compute(self, m: int) -> None:
-        """Refresh mesh m's normal, H, K from its current vertex positions (same kernels for every mesh)."""
+    def compute(self, m: int, fit: bool = True) -> None:
+        """Refresh mesh m's normal, H, K from its current vertex positions (same kernels for every mesh);
+        ``fit=False``: the normals only (H and K keep their last values)."""
         if self._outward is None:
             self._compute_normals(m)
         else:
             self._copy_normals(m, self._outward)
-        self._compute_curvature(m)
+        if fit:
+            self._compute_curvature(m)
 
     def to_numpy(self, m: int):
         """Mesh m's (H (V,), K (V,), normal (V, 3)) as numpy arrays."""

@@ -173,6 +173,9 @@ class MeshSet:
         for m, v in enumerate(self._vertices_np):
             self.set_vertices(m, v)
         self.refreshes = [0] * m_count
+        # Refit H and K at every refresh (False: at the first build only, for a boundary method that reads
+        # no curvature, BoundaryMethod.uses_curvature; the normals, which queries use, are refreshed always)
+        self.fit_curvature = True
         self.narrow_refreshes = [0] * m_count       # of them, in the narrow band (MeshSDF.refresh)
         self.log = [f"mesh '{n}': not built yet" for n in self.names]
 
@@ -235,7 +238,7 @@ class MeshSet:
         clock = _lap(timings, None, 0.0)
         narrow = self.sdf.refresh(m, check=check)
         clock = _lap(timings, "sdf", clock)
-        self.curvature.compute(m)
+        self.curvature.compute(m, fit=self.fit_curvature or self.refreshes[m] == 0)
         clock = _lap(timings, "curvature", clock)
         if self.grid_values[m]:
             self._fill_node_values(m, narrow=narrow)

@@ -21,6 +21,8 @@ Per fluid step (sim.py), at its end:
 The bodies collide with every other solid through their SDF contact (softbody/xpbd.py), another soft
 body's surface included (each moves its own vertices out of the other's surface).
 """
+import time
+
 import numpy as np
 import taichi as ti
 
@@ -58,6 +60,7 @@ class SoftSolids:
         self._speed = ti.field(runtime.real(), ())
         self.dropped = {rule: 0 for rule in set(self.rules)}      # contacts no spread could place, summed
         self.refreshes = 0
+        self.refresh_parts = {}     # seconds of the surfaces' refresh parts ("sdf", "curvature", ...; "boundary_map")
 
     def __len__(self):
         return len(self.solid)
@@ -67,13 +70,15 @@ class SoftSolids:
         for b, m in enumerate(self.mesh):
             self.meshes.write_vertices(m, lambda x, v, start: self.bodies.write_surface(b, x, v, start))
             try:
-                self.meshes.refresh(m, check=True)
+                self.meshes.refresh(m, check=True, timings=self.refresh_parts)
             except ValueError as e:
                 raise SoftSurfaceError(f"soft solid {self.names[b]!r}: its surface cannot be refreshed ({e}); a "
                                        f"surface that left its grid (the scene's domain) needs a larger "
                                        f"simulation.domain, one turned inside out (inverted tets) a stiffer "
                                        f"material or more substeps") from None
+            clock = time.perf_counter()
             self.coupler.boundary.solid_refreshed(self.solid[b])     # a method's own data (density maps)
+            self.refresh_parts["boundary_map"] = self.refresh_parts.get("boundary_map", 0.0) + time.perf_counter() - clock
         self.refreshes += 1
 
     def load(self, rules=None) -> None:
