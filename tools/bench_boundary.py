@@ -22,20 +22,23 @@ meshes only, soft surfaces stay per particle), ``density_maps:N`` (Koschier & Be
 Gauss-Legendre nodes), ``volume_maps:N`` (Bender et al. 2019), ``akinci`` (boundary particles). A
 method the simulator does not have is skipped with a line saying so.
 
-Columns, ms per step:
-  node values   the values computed at map nodes after each refresh: a density / volume map's band
-                nodes integrated again (the refresh's "boundary_map" part), Tube Maps' grid values
-                (its "values" part); 0 for per-particle methods;
+Columns, ms per step (the paper's Table 1 counts the boundary map (BM) alone: its node values and its
+construction with SDF and curvature; the per-particle reading is part of every method's step):
+  node values   the paper's "density values": values computed at map nodes after each refresh, a
+                density / volume map's band nodes integrated again (the refresh's "boundary_map" part),
+                Tube Maps' grid values (its "values" part); 0 for per-particle methods;
+  BM total      the paper's "total BM": the "geometry" and "soft_surface" phases (deformer and upload,
+                SDF, curvature (fitted for Tube Maps only), node values);
+  sdf + curv.   of which the mesh grids' SDF and curvature;
   per particle  the "boundary" phase: rho_B, grad rho_B and contacts of every fluid particle (closed
                 form, map interpolation or boundary-particle sums);
-  density       node values + per particle: everything that turns geometry into rho_B;
-  sdf + curv.   the mesh grids' SDF and curvature refresh (curvature is fitted only for Tube Maps);
-  total         all boundary work: the "geometry" and "soft_surface" phases (deformer, upload, SDF,
-                curvature, node values) + the "boundary" phase;
-  step, share   the whole step and total / step.
-Speed-ups: per scene, each Tube Maps row over each other method, density / density and total / total.
-Maps of rigid solids (a tank) are built once at start-up and not counted per step; the one-off build of
-each solid's map is printed beside (timed again after the steps, compiled).
+  boundary      BM total + per particle: all boundary work of the step;
+  step, share   the whole step and boundary / step.
+Speed-ups, per scene, of each Tube Maps row over each other method: "density" compares what turns
+geometry into rho_B (node values, and for per-particle Tube Maps, which has no map, its per-particle
+closed form against the other's node values + per-particle reading), "BM" the BM totals, "boundary" the
+boundary columns. Maps of rigid solids (a tank) are built once at start-up and not counted per step;
+the one-off build of each solid's map is printed beside (timed again after the steps, compiled).
 """
 import argparse
 import csv
@@ -133,11 +136,11 @@ def run_case(scene_dict, steps, warmup, repeats, folder):
         refresh = sum(sim.timings.get(p, 0.0) for p in REFRESH_PHASES)
         per_particle = sim.timings["boundary"]
         node_values = parts.get("values", 0.0) + parts.get("boundary_map", 0.0)
-        row = {"node_values": node_values, "per_particle": per_particle, "density": node_values + per_particle,
+        row = {"node_values": node_values, "bm_total": refresh,
                "sdf_curvature": parts.get("sdf", 0.0) + parts.get("curvature", 0.0),
-               "total": refresh + per_particle, "step": wall}
+               "per_particle": per_particle, "boundary": refresh + per_particle, "step": wall}
         row = {k: 1e3 * v / steps for k, v in row.items()}
-        row["share"] = row["total"] / row["step"]
+        row["share"] = row["boundary"] / row["step"]
         if best is None or row["step"] < best["step"]:
             best = row
     boundary = sim.parts.boundary
@@ -163,22 +166,25 @@ def print_scene(name, rows, steps, warmup, repeats):
     first = rows[0][2]
     print(f"\n### {name}: {first['particles']} particles, r = {first['radius']:.4g} m, {first['faces']} mesh faces, "
           f"solids {', '.join(first['solids'])}; {steps} steps after {warmup}, best of {repeats}\n")
-    print("| method | node values | per particle | density | sdf + curv. | total | step | share | "
+    print("| method | node values | BM total | sdf + curv. | per particle | boundary | step | share | "
           "one map build s (per solid) |")
     print("|---|---|---|---|---|---|---|---|---|")
     for _, label, row in rows:
         build = "-" if row["build_s"] is None else ", ".join(f"{s:.3g}" for s in row["build_s"])
-        print(f"| {label} | {row['node_values']:.2f} | {row['per_particle']:.2f} | {row['density']:.2f} | "
-              f"{row['sdf_curvature']:.2f} | {row['total']:.2f} | {row['step']:.1f} | {row['share']:.1%} | {build} |")
+        print(f"| {label} | {row['node_values']:.2f} | {row['bm_total']:.2f} | {row['sdf_curvature']:.2f} | "
+              f"{row['per_particle']:.2f} | {row['boundary']:.2f} | {row['step']:.1f} | {row['share']:.1%} | {build} |")
     tubes = [(spec, label, row) for spec, label, row in rows if spec in TUBE]
     others = [(spec, label, row) for spec, label, row in rows if spec not in TUBE]
     if tubes and others:
-        print("\n| speed-up of | over | density | total |")
-        print("|---|---|---|---|")
-        for _, tube_label, tube in tubes:
+        print("\n| speed-up of | over | density | BM | boundary |")
+        print("|---|---|---|---|---|")
+        for spec, tube_label, tube in tubes:
+            grid = spec == "tube_maps_grid"
             for _, label, row in others:
-                print(f"| {tube_label} | {label} | {row['density'] / tube['density']:.0f}x | "
-                      f"{row['total'] / tube['total']:.0f}x |")
+                density = (row["node_values"] / tube["node_values"] if grid else
+                           (row["node_values"] + row["per_particle"]) / tube["per_particle"])
+                print(f"| {tube_label} | {label} | {density:.0f}x | {row['bm_total'] / tube['bm_total']:.0f}x | "
+                      f"{row['boundary'] / tube['boundary']:.0f}x |")
 
 
 def main(argv=None):

@@ -11,7 +11,7 @@ orders; 0 is the planar baseline), density_maps:N, volume_maps:N, akinci; a meth
 skipped with a line saying so.
 
 slide: one particle, no viscosity, slides down a box tilted by 20 degrees. After it has settled
-  (t > --settle, default 0.1 s): its distance d to the face (mean, std, largest step-to-step change, all
+  (t > --settle, default 0.3 s: the drop from 0.15 h onto the face and its bounce are over): its distance d to the face (mean, std, largest step-to-step change, all
   / h) and its speed along the slope against the frictionless law v0 + g sin(20 deg) t: the RMS of the
   speed's residual from its own straight-line fit (its irregularity) and that fit's slope / (g sin 20).
 roll: one particle rolls down a solid cylinder (h/R = 0.2). The map and particle methods need a
@@ -149,7 +149,7 @@ def main(argv=None):
     ap.add_argument("experiment", choices=list(SCENES))
     ap.add_argument("--methods", nargs="+", default=None)
     ap.add_argument("--precision", default=None, help="f64 for slide/roll, f32 for drop by default")
-    ap.add_argument("--settle", type=float, default=0.1, help="slide: seconds left out at the start")
+    ap.add_argument("--settle", type=float, default=0.3, help="slide: seconds left out at the start")
     ap.add_argument("--end-time", type=float, default=None, help="simulation.end_time override")
     ap.add_argument("--csv", default=None)
     args = ap.parse_args(argv)
