@@ -1,10 +1,12 @@
 """Boundary methods by name: the scene's ``boundary.method`` picks one; each is a drop-in for the
 others (boundary/base.py). A new method registers its class here and adds its name to the config."""
+from taichi_tube.boundary.akinci import AkinciBoundary
 from taichi_tube.boundary.density_maps import DensityMapsBoundary
 from taichi_tube.boundary.planar import PlanarBoundary
 from taichi_tube.boundary.tube_maps import TubeMapsBoundary
 
-METHODS = {cls.name: cls for cls in (TubeMapsBoundary, PlanarBoundary, DensityMapsBoundary)}
+METHODS = {cls.name: cls for cls in (TubeMapsBoundary, PlanarBoundary, DensityMapsBoundary,
+                                         AkinciBoundary)}
 
 
 def make_boundary(boundary_config, particles, solids, support_radius):

@@ -48,6 +48,7 @@ class SolidSet:
     def __init__(self, solid_configs, support_radius, evaluate=None, mesh_cache_dir=None, factor=5.0,
                  end_time=None, domain=None):
         self.configs = list(solid_configs)
+        self.domain = domain                      # (lo, hi) or None: where unbounded solids matter
         self.names = [c.name for c in self.configs]
         self.num_solids = len(self.configs)
         shape_of, mesh_index, specs = [], [], []

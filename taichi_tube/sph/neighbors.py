@@ -169,6 +169,23 @@ class NeighborGrid:
         for k in range(self.num_neighbors[i]):
             task(i, k, self.neighbors[i, k], ret)
 
+    @ti.func
+    def for_all_near(self, i, x, task: ti.template(), ret: ti.template()):
+        """Call ``task(i, j, x - x_j, ret)`` for every binned point j with |x - x_j| < h, for a point x
+        that need not be one of them (fluid particle i against a grid built over boundary particles);
+        valid after :meth:`build`. Exact for any x: cells clamp to the grid on both sides."""
+        c = self._cell_of(x)
+        z0 = ti.max(c[2] - 1, 0)
+        z1 = ti.min(c[2] + 1, self.res[2] - 1)
+        h2 = self.h * self.h
+        for cx in range(ti.max(c[0] - 1, 0), ti.min(c[0] + 2, self.res[0])):
+            for cy in range(ti.max(c[1] - 1, 0), ti.min(c[1] + 2, self.res[1])):
+                for k in range(self.cell_start[self._linear(cx, cy, z0)],
+                               self.cell_start[self._linear(cx, cy, z1) + 1]):
+                    d = x - self._sorted_x[k]
+                    if d.dot(d) < h2:
+                        task(i, self.sorted_index[k], d, ret)
+
     # ------------------------------------------------------------------ internals
     @ti.func
     def _cell_of(self, p):
