@@ -145,9 +145,9 @@ class AkinciBoundary(BoundaryMethod):
         """All solids' samples into the fields; positions and V_b refreshed at the next update."""
         count = sum(len(s["body"]) for s in self.samples)
         if count > self.capacity:
-            raise ValueError(f"boundary.sample_spacing: the deforming surfaces now need {count} boundary particles, "
-                             f"more than the {self.capacity} allocated (stretch_ratio^2 x their first samples); "
-                             f"a surface grew more than that: raise boundary.sample_spacing")
+            raise ValueError(f"boundary.sample_spacing: the solids' surfaces now need {count} boundary particles, more "
+                             f"than the {self.capacity} allocated (stretch_ratio^2 x a deforming surface's first "
+                             f"samples): some surface grew more than that; raise boundary.sample_spacing")
         real = runtime.np_real()
 
         def padded(key, width, dtype):
