@@ -8,12 +8,14 @@ solid. The difference A0(d) / A0(0) - Eq8(d) is the error the method has by cons
 here); the tolerance against Eq. 8 is that difference plus the sampling's own noise, measured here
 against the continuum limit (0.045 near the wall with Poisson-disk samples at spacing r, 4.5 % of rho_B).
 
-Wrong models these tests were run against (the code patched, then restored): trimesh's remove_close
-for the greedy thinning fails the coverage test (0.39 points per s^2, gaps 2.2 s); V_b without the
-W(0) self term fails the lattice test and the flat-wall test; rho_B with W replaced by W(r/2)/8
-(h doubled) fails the flat-wall test; positions not transformed by the pose fail the rigid test; mesh
-samples left at their first positions (no barycentric carry) fail the deforming test; contact points
-at the nearest boundary particle instead of on the line of action fail the third law for torques.
+Wrong models these tests were run against (the code patched, then restored), each failing the tests
+named: trimesh's remove_close for the greedy thinning (0.2 points per s^2, gaps 2.8 s): the coverage
+and the plane-patch tests; V_b without the W(0) self term: the lattice test (V_b 25 % high) and the
+flat-wall test; W with h doubled (x 8, same normalisation): the flat-wall test; boundary positions not
+transformed by the pose: the rigid test; mesh samples left where they were drawn (no barycentric carry):
+the deforming test; no re-sampling on stretch: the deforming test; contact points shifted off the line
+of action by 0.3 s sideways: the scene's third law (torques); rho_B and its gradient x 0.3 (too soft a
+wall): the fluid-at-rest test (particles pushed out of the walls).
 """
 import numpy as np
 import pytest
@@ -201,6 +203,7 @@ def test_deforming_mesh_particles_follow_vertices_and_resample():
         assert boundary.b_v.to_numpy()[:n] == pytest.approx(np.einsum("nk,nkd->nd", bary, speeds), abs=1e-14)
         return n
 
+    assert check() == first                        # at rest
     deforming.advance(solids, 1.0 / 12.0)          # scale 1 + 0.3 sin(pi / 6) = 1.15: area x 1.32
     assert boundary.resamples == [0] and check() == first
     deforming.advance(solids, 0.25)                # scale 1.3: area x 1.69 > 1.4
