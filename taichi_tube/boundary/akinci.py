@@ -3,8 +3,8 @@ particles that carry a pseudo-volume, summed like fluid neighbours.
 
 - Samples: Poisson-disk points no closer than ``sample_spacing`` x particle radius (default 1: the
   minimum distance of SPlisHSPlasH's PoissonDiskSampling, its default for Akinci boundaries) on each
-  solid's surface (geometry/surface_sampling.py), in the solid's body frame: an analytic shape's points
-  exactly on it (an unbounded plane or cylinder only where it crosses the scene's domain, SolidSet.domain);
+  solid's surface (geometry/surface_sampling.py; delta below it, see "the wall" below), in the solid's body
+  frame: an analytic shape's points exactly on it (an unbounded plane or cylinder only where it crosses the scene's domain, SolidSet.domain);
   a mesh's as (triangle, barycentrics), so a deforming mesh or a soft surface carries them with its
   vertices. After a mesh's refresh (:meth:`solid_refreshed`) its samples are drawn again (host side) when
   some triangle's area has grown by more than ``stretch_ratio`` since they were drawn.
@@ -24,8 +24,13 @@ there (and no per-particle |grad|^2 of its own); the pressure acceleration -kapp
 -sum_b Psi_b (p_i / rho_i^2) grad W_ib, one term, no kappa_b. Where we differ: the samples (trimesh
 candidates thinned greedily, not SPlisHSPlasH's own Poisson sampler; analytic shapes sampled exactly,
 not as meshes); SPlisHSPlasH recomputes V_b of dynamic bodies only, we whenever anything moves; the
-solid's reaction is collected through contacts (below) rather than per boundary particle. Neither
-boundary.wall_offset nor boundary.factor applies: the particles sit on the surface, as SPlisHSPlasH's.
+solid's reaction is collected through contacts (below) rather than per boundary particle; and the
+wall: SPlisHSPlasH samples the surface itself (our boundary.wall_offset 0), we sample it shifted into the
+solid by delta = wall_offset h / factor, as Tube Maps and density maps shift their wall (boundary/tube.py),
+so the methods compare at the same wall (an analytic shape's samples are drawn on the shape shrunk by
+delta, geometry/surface_sampling.py offset_shape; a mesh's sit delta below their triangle, along its
+normal). With the surface itself sampled, rho_B at one particle radius from a flat wall is 0.75
+(A0(r) / A0(0)), and a lattice started there, as our scenes start one, is 50 % compressed.
 
 Contacts: one per solid within reach, its rho and gradient summed over that solid's boundary particles,
 its point x_i + s g/|g| (g the contact's gradient, s the distance to the solid's nearest boundary
@@ -56,8 +61,10 @@ class AkinciBoundary(BoundaryMethod):
     name = "akinci"
 
     def __init__(self, particles, solids, support_radius, sample_spacing=DEFAULT_SPACING,
-                 stretch_ratio=DEFAULT_STRETCH):
+                 stretch_ratio=DEFAULT_STRETCH, factor=5.0, wall_offset=0.0):
         super().__init__(particles, solids, support_radius)
+        self.delta = self.h * float(wall_offset) / float(factor)   # the samples' depth below the surface
+        self.inside_depth = self.delta
         if not sample_spacing > 0:
             raise ValueError(f"boundary.sample_spacing: must be > 0 (got {sample_spacing!r})")
         if not stretch_ratio > 1:
@@ -97,7 +104,8 @@ class AkinciBoundary(BoundaryMethod):
     @classmethod
     def from_config(cls, boundary_config, particles, solids, support_radius):
         b = boundary_config
-        return cls(particles, solids, support_radius, sample_spacing=b.sample_spacing, stretch_ratio=b.stretch_ratio)
+        return cls(particles, solids, support_radius, sample_spacing=b.sample_spacing, stretch_ratio=b.stretch_ratio,
+                   factor=b.factor, wall_offset=b.wall_offset)
 
     # ------------------------------------------------------------------ samples (host side, rare)
     def _sample(self, o):
@@ -121,7 +129,7 @@ class AkinciBoundary(BoundaryMethod):
                                  f"only inside the scene's domain, and none was given (SolidSet domain); use a bounded "
                                  f"shape (a box) or give the domain")
             box = self._body_box(o)
-        points = sample_shape(solids.shapes[o], self.spacing, box, seed=o)
+        points = sample_shape(solids.shapes[o], self.spacing, box, seed=o, offset=-self.delta)
         return {"body": points, "tri": np.full(len(points), -1), "bary": np.zeros_like(points)}
 
     def _body_box(self, o):
@@ -228,9 +236,11 @@ class AkinciBoundary(BoundaryMethod):
                 if tri >= 0:
                     f = solids.meshes.layout.faces[tri]
                     w = self.b_bary[b]
-                    x_b = 0.0 * x_b
-                    for k in ti.static(range(3)):
-                        x_b += w[k] * solids.meshes.layout.vertices[f[k]]
+                    corner = ti.Matrix.cols([solids.meshes.layout.vertices[f[k]] for k in ti.static(range(3))])
+                    n = (corner[:, 1] - corner[:, 0]).cross(corner[:, 2] - corner[:, 0])   # into the fluid
+                    if n.norm_sqr() > 0.0:                                               # (an obstacle's)
+                        n = n.normalized() * solids.meshes.sign[solids.mesh_index[o]]
+                    x_b = corner @ w - self.delta * n
                     deformation = solids.meshes.surface_velocity(tri, w)
             R, c = solids.rotation[o], solids.translation[o]
             x = R @ x_b + c

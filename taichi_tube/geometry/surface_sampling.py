@@ -14,6 +14,7 @@ SPlisHSPlasH's Akinci boundaries use Poisson-disk samples at a minimum distance 
 (its sampleMesh(..., particleRadius, ...)), or a regular triangle sampling at 1.5 r.
 Deterministic: a fixed seed gives the same points.
 """
+import copy
 import math
 
 import numpy as np
@@ -86,12 +87,34 @@ def sample_mesh(vertices, faces, spacing, seed=0):
     return points[keep], np.asarray(triangle)[keep], bary[keep]
 
 
-def sample_shape(shape, spacing, box=None, seed=0) -> np.ndarray:
-    """Poisson-disk samples (N, 3) of an analytic shape (geometry/shapes.py), in its own frame: its export
-    mesh sampled, each sample moved to the exact surface (its closest point). An unbounded shape (plane,
-    cylinder) is sampled where it crosses ``box`` = (lo, hi) (in the shape's frame, axis-aligned there),
-    grown by the spacing: a patch of it wide enough to cover the box, the samples outside dropped."""
+def offset_shape(shape, offset):
+    """The analytic shape whose surface is ``shape``'s moved by ``offset`` along its normal into the fluid
+    (negative: into the solid), its edges staying sharp (a box's half-extents change)."""
     from taichi_tube.geometry import shapes
+    g = -offset if shape.container else offset            # growth of the solid as an obstacle
+    if isinstance(shape, shapes.Plane):
+        return shapes.Plane(shape.point + g * shape.normal, shape.normal, shape.container)
+    sizes = {shapes.Sphere: ("radius",), shapes.Cylinder: ("radius",), shapes.Torus: ("minor_radius",),
+             shapes.Capsule: ("radius",), shapes.Box: ("half_extents",)}[type(shape)]
+    moved = copy.copy(shape)
+    for name in sizes:
+        size = getattr(shape, name) + g
+        if np.any(np.asarray(size) <= 0):
+            raise ValueError(f"boundary.wall_offset: a {type(shape).__name__.lower()} of {name} {getattr(shape, name)} "
+                             f"is thinner than the wall's shift into it ({abs(offset):.3g} m); lower "
+                             f"boundary.wall_offset or enlarge the solid")
+        setattr(moved, name, size)
+    return moved
+
+
+def sample_shape(shape, spacing, box=None, seed=0, offset=0.0) -> np.ndarray:
+    """Poisson-disk samples (N, 3) of an analytic shape (geometry/shapes.py), in its own frame, on its
+    surface moved by ``offset`` (:func:`offset_shape`): that surface's export mesh sampled, each sample
+    moved to the exact surface (its closest point). An unbounded shape (plane, cylinder) is sampled where
+    it crosses ``box`` = (lo, hi) (in the shape's frame, axis-aligned there), grown by the spacing: a patch
+    of it wide enough to cover the box, the samples outside dropped."""
+    from taichi_tube.geometry import shapes
+    shape = offset_shape(shape, offset) if offset else shape
     unbounded = isinstance(shape, (shapes.Plane, shapes.Cylinder))
     if unbounded:
         lo, hi = (np.asarray(v, dtype=np.float64) for v in box)
