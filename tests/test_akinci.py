@@ -11,9 +11,10 @@ against the continuum limit (0.045 near the wall with Poisson-disk samples at sp
 Wrong models these tests were run against (the code patched, then restored), each failing the tests
 named: trimesh's remove_close for the greedy thinning (0.2 points per s^2, gaps 2.8 s): the coverage
 and the plane-patch tests; V_b without the W(0) self term: the lattice test (V_b 25 % high) and the
-flat-wall test; W with h doubled (x 8, same normalisation): the flat-wall test; boundary positions not
-transformed by the pose: the rigid test; mesh samples left where they were drawn (no barycentric carry):
-the deforming test; no re-sampling on stretch: the deforming test; contact points shifted off the line
+flat-wall test; W with h doubled (x 8, same normalisation): the flat-wall test; analytic samples on the
+surface itself (no wall_offset shift): the flat-wall test; boundary positions not transformed by the
+pose: the rigid test; mesh samples left where they were drawn (no barycentric carry), no re-sampling on
+stretch, or the mesh offset along the wrong normal: the deforming test; contact points shifted off the line
 of action by 0.3 s sideways: the scene's third law (torques); rho_B and its gradient x 0.3 (too soft a
 wall): the fluid-at-rest test (particles pushed out of the walls).
 """
