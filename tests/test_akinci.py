@@ -3,8 +3,9 @@ flat-wall density against Eq. 8, rigid and deforming carriers, and a scene's thi
 
 Akinci's rho_B near a flat wall is not Eq. 8: with samples of area density n on the plane and
 V_b = 1 / (n A0(0)) (A0(z) the kernel integrated over a plane at distance z, reference/ground_truth.py:
-slice_moment), its continuum limit is rho_B(d) = A0(d) / A0(0), while Eq. 8 integrates gamma W over the
-solid. The difference A0(d) / A0(0) - Eq8(d) is the error the method has by construction (up to 0.26
+slice_moment), its continuum limit is rho_B(d) = A0(d + delta) / A0(0) (d from the surface, the samples delta below
+it: boundary.wall_offset), while Eq. 8 integrates gamma W over the solid (shifted by delta, as Tube Maps'
+wall). The difference A0(d + delta) / A0(0) - Eq8(d + delta) is the error the method has by construction (up to 0.26
 here); the tolerance against Eq. 8 is that difference plus the sampling's own noise, measured here
 against the continuum limit (0.045 near the wall with Poisson-disk samples at spacing r, 4.5 % of rho_B).
 
