@@ -14,7 +14,8 @@ named: trimesh's remove_close for the greedy thinning (0.2 points per s^2, gaps 
 and the plane-patch tests; V_b without the W(0) self term: the lattice test (V_b 25 % high) and the
 flat-wall test; W with h doubled (x 8, same normalisation): the flat-wall test; analytic samples on the
 surface itself (no wall_offset shift): the flat-wall test; boundary positions not transformed by the
-pose: the rigid test; mesh samples left where they were drawn (no barycentric carry), no re-sampling on
+pose, or moving without w x (x - c): the rigid test; the cell search's stencil one cell short in x:
+the brute-force test; mesh samples left where they were drawn (no barycentric carry), no re-sampling on
 stretch, or the mesh offset along the wrong normal: the deforming test; contact points shifted off the line
 of action by 0.3 s sideways: the scene's third law (torques); rho_B and its gradient x 0.3 (too soft a
 wall): the fluid-at-rest test (particles pushed out of the walls).
@@ -140,6 +141,31 @@ def test_flat_wall_density_against_eq8(tank_and_ball, rng):
     assert np.all(count[near] == 1) and np.all(boundary.contact_solid.to_numpy()[:N, 0][near] == 0)
 
 
+def test_per_particle_sums_match_brute_force(tank_and_ball, rng):
+    """rho_B, grad rho_B and v_b . grad rho_B from the boundary grid's cell search (NeighborGrid.for_all_near)
+    are the sums over every boundary particle, in numpy, for particles anywhere in the domain and beyond it
+    (cells clamped at its edges)."""
+    from taichi_tube.sph.kernel import cubic_grad_w_np
+    particles, solids, boundary = tank_and_ball
+    solids.set_pose(1, np.eye(3), np.zeros(3), np.array([0.2, -0.1, 0.3]), np.array([1.0, 0.0, 2.0]))
+    lo, hi = DOMAIN
+    x = rng.uniform(lo - 0.3 * H, hi + 0.3 * H, size=(N, 3))
+    x[: N // 2, 1] = rng.uniform(-TANK_HALF[1] - 0.3 * H, -TANK_HALF[1] + H, N // 2)    # half near the floor
+    particles.from_numpy(x)
+    boundary.update()
+    n = boundary.count[None]
+    xb, vb, volume = boundary.b_x.to_numpy()[:n], boundary.b_v.to_numpy()[:n], boundary.volume.to_numpy()[:n]
+    d = x[:, None] - xb[None]
+    w = volume * cubic_w_np(np.linalg.norm(d, axis=-1), H)
+    g = volume[None, :, None] * cubic_grad_w_np(d, H)
+    out = particles.to_numpy(["rho_b", "grad_rho_b"])
+    assert (w.sum(axis=1) > 0).sum() > N // 3
+    assert out["rho_b"] == pytest.approx(w.sum(axis=1), rel=1e-12, abs=1e-14)
+    assert out["grad_rho_b"] == pytest.approx(g.sum(axis=1), rel=1e-12, abs=1e-10)
+    assert boundary.vb_dot_grad.to_numpy()[:N] == pytest.approx(np.einsum("bd,nbd->n", vb, g), rel=1e-12, abs=1e-10)
+    solids.set_pose(1, np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3))
+
+
 def _rotation(axis, angle):
     axis = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
     K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
@@ -163,7 +189,7 @@ def test_moving_ball_particles_follow_its_pose(tank_and_ball, rng):
     body = boundary.b_body.to_numpy()[ball]
     directions = rng.normal(size=(N, 3))
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
-    around = BALL_CENTER + (BALL_RADIUS + rng.uniform(0.0, 0.8, N) * H)[:, None] * directions   # reach: h - delta
+    around = BALL_CENTER + (BALL_RADIUS + rng.uniform(0.0, 0.7, N) * H)[:, None] * directions   # reach: h - delta - gaps
     particles.from_numpy(around)
     boundary.update()
     at_rest = _ball_share(boundary)
