@@ -71,7 +71,7 @@ class AkinciBoundary(BoundaryMethod):
             raise ValueError(f"boundary.stretch_ratio: must be > 1 (got {stretch_ratio!r})")
         self.spacing = float(sample_spacing) * particles.particle_radius
         self.stretch_ratio = float(stretch_ratio)
-        self.domain = getattr(solids, "domain", None)
+        self.domain = solids.domain
         meshes = solids.meshes
         self.sampled_area_np = np.zeros(meshes.layout.num_faces if solids.has_meshes else 1)
         self.samples = [self._sample(o) for o in range(solids.num_solids)]
