@@ -9,7 +9,7 @@ simulation:
   relax_steps: 0          # the block is thrown at t = 0
 fluid:
   blocks:
-    - {min: [0.25, 0.12, 0.13], max: [0.42, 0.38, 0.37], velocity: [3.0, 0.0, 0.0]}
+    - {min: [0.25, 0.15, 0.15], max: [0.42, 0.35, 0.35], velocity: [3.0, 0.0, 0.0]}
 solids:
   - {name: tank, shape: box, center: [0.5, 0.3, 0.25], half_extents: [0.5, 0.3, 0.25], container: true}
   - name: plate

@@ -6,12 +6,12 @@ Maps' run time) against Tube Maps.
                           [--methods tube_maps density_maps:8 volume_maps:8] [--csv PATH]
 
 The scene throws a block of water at a plate (the solid named "plate": a procedural box mesh whose
-thin axis is x, flapping by a bend). A particle *passed through* when it was once in front of the
-plate (x below its front face minus the bend's largest sway and one particle radius) and later is
-behind it (x beyond the back face plus the same margin) with (y, z) inside the plate's face, inset by
-the support radius h where it arrives behind: it cannot have gone round the edges (two flags per
-particle, registered with the particles so the neighbour search's reordering carries them, set by a
-small kernel after each step). Also printed: the particles the push-out ever moved out of the
+thin axis is x, flapping by a bend). A particle *passed through* when it went from in front of the
+plate (x below its front face minus the bend's largest sway and one particle radius) to behind it (x
+beyond the back face plus the same margin) without leaving the plate's face, (y, z) inside it inset by
+the support radius h, at any step in between: water going round the edges leaves the face on its way
+(flags per particle, registered with the particles so the neighbour search's reordering carries them,
+set by a small kernel after each step). Also printed: the particles the push-out ever moved out of the
 plate (BoundaryMethod.leak_counts: they got inside it), the boundary phase and the geometry phase
 (the plate's refresh, with a map method's rebuild) in ms per step, and the wall time of the run.
 """
@@ -54,18 +54,22 @@ def count_leaks(scene):
     sim = Simulation(scene)
     plate = sim.parts.solids.names.index("plate")
     particles = sim.particles
-    was_front = ti.field(ti.i8, particles.n_max)       # flags that follow the particles through reorders
+    armed = ti.field(ti.i8, particles.n_max)      # flags that follow the particles through reorders
     passed = ti.field(ti.i8, particles.n_max)
-    particles.register(was_front)
-    particles.register(passed)
+    was_front = ti.field(ti.i8, particles.n_max)
+    for flag in (armed, passed, was_front):
+        particles.register(flag)
 
     @ti.kernel
     def mark(front_x: float, back_x: float, cy: float, cz: float, hy: float, hz: float):
         for i in range(particles.n[None]):
             x = particles.x[i]
-            if x[0] < front_x:
+            if ti.abs(x[1] - cy) >= hy or ti.abs(x[2] - cz) >= hz:
+                armed[i] = ti.i8(0)                   # off the plate's face: going round an edge
+            elif x[0] < front_x:
+                armed[i] = ti.i8(1)
                 was_front[i] = ti.i8(1)
-            if was_front[i] == 1 and x[0] > back_x and ti.abs(x[1] - cy) < hy and ti.abs(x[2] - cz) < hz:
+            if armed[i] == 1 and x[0] > back_x:
                 passed[i] = ti.i8(1)
 
     sim.parts.boundary.reset_leak_counts()

@@ -12,12 +12,12 @@ skipped with a line saying so.
 
 slide: one particle, no viscosity, slides down a box tilted by 20 degrees. After it has settled
   (t > --settle, default 0.3 s: the drop from 0.15 h onto the face and its bounce are over): its distance d to the face (mean, std, largest step-to-step change, all
-  / h) and its speed along the slope against the frictionless law v0 + g sin(20 deg) t: the RMS of the
-  speed's residual from its own straight-line fit (its irregularity) and that fit's slope / (g sin 20).
+  / h) and its speed along the slope: its jitter (RMS of the speed's second difference per step), the RMS
+  of its residual from a straight-line fit, and that fit's slope against the frictionless g sin(20 deg).
 roll: one particle rolls down a solid cylinder (h/R = 0.2). The map and particle methods need a
   bounded solid, so every method gets the same capsule (the cylinder, 3 m long, the particle at its
   middle). Polar angle from the top between 5 and 40 degrees (a frictionless point leaves at 48.2): d
-  (mean, std, largest step change, / h), and the speed's RMS residual from a cubic fit in time.
+  (mean, std, largest step change, / h), and the jitter of its speed along the arc.
 drop: the rigid sphere (R = 0.1 m, density 500) dropped into a block of water; its height y(t) per method,
   the largest |y - y_ref| over the run (/ particle radius r) with the reference density_maps:50 (the
   first density-map entry of --methods), and the boundary phase's ms per step.
@@ -100,8 +100,14 @@ def slide_stats(scene, settle):
     fit = np.polyfit(ts, vs, 1)
     g = np.linalg.norm(scene.simulation.gravity) * np.sin(np.radians(INCLINE_DEG))
     return {"mean d/h": dr.mean(), "std d/h": dr.std(), "max step d/h": np.max(np.abs(np.diff(dr))),
-            "speed residual rms": np.sqrt(np.mean((vs - np.polyval(fit, ts)) ** 2)),
+            "speed jitter": jitter(vs), "speed residual rms": np.sqrt(np.mean((vs - np.polyval(fit, ts)) ** 2)),
             "accel / g sin": fit[0] / g, "steps": len(t)}
+
+
+def jitter(v):
+    """RMS of the speed's second difference per step [m/s]: ~ v'' dt^2 for a smooth motion, the size of
+    the kicks for a bumpy one."""
+    return float(np.sqrt(np.mean(np.diff(v, 2) ** 2)))
 
 
 def roll_stats(scene, settle):
@@ -118,14 +124,13 @@ def roll_stats(scene, settle):
     angle = np.degrees(np.arccos(np.clip(radial @ up / dist, -1, 1)))
     keep = (angle > 5) & (angle < 40)
     if keep.sum() < 8:
-        return {"mean d/h": np.nan, "std d/h": np.nan, "max step d/h": np.nan, "speed residual rms": np.nan,
+        return {"mean d/h": np.nan, "std d/h": np.nan, "max step d/h": np.nan, "speed jitter": np.nan,
                 "note": f"never rolled 5..40 degrees (max {angle.max():.1f})", "steps": len(t)}
     arc = capsule.radius * np.radians(angle)
     speed = np.gradient(arc, t)
-    dr, ts, vs = d[keep] / h, t[keep], speed[keep]
-    fit = np.polyfit(ts, vs, 3)
+    dr, vs = d[keep] / h, speed[keep]
     return {"mean d/h": dr.mean(), "std d/h": dr.std(), "max step d/h": np.max(np.abs(np.diff(dr))),
-            "speed residual rms": np.sqrt(np.mean((vs - np.polyval(fit, ts)) ** 2)), "steps": len(t)}
+            "speed jitter": jitter(vs), "steps": len(t)}
 
 
 def drop_path(scene):
