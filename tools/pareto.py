@@ -514,7 +514,8 @@ def run(args, out):
             clock = time.perf_counter()
             boundary = make_boundary(b, particles, solids, h)
             per_case, ns, builds = measure(boundary, particles, points, timing_x, args.repeats, solids.num_solids)
-            print(f"{group.name}: {knob.method} {knob.label}: {time.perf_counter() - clock:.0f} s"
+            print(f"{group.name}: {knob.method} {knob.label}: {time.perf_counter() - clock:.0f} s, max err "
+                  + ", ".join(f"{r['shape']} {r['max_abs_error']:.1e}" for r in per_case)
                   + ("" if ns is None else f", {ns:.0f} ns/particle, build {sum(builds):.3g} s"), flush=True)
             for r in per_case:
                 rows.append(dict(method=knob.method, knob=knob.label, group=group.name, mesh=group.mesh, **r,
