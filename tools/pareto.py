@@ -632,7 +632,8 @@ def main(argv=None):
     summary = summarise(rows)
     print(f"\nmachine: {platform.processor() or platform.machine()}, 2 cores shared with other jobs (timings noisy: "
           f"best of {args.repeats}), {args.precision}, cpu; h = {H} m, wall_offset 0 for every method, "
-          f"{args.points} points per shape at d/h in [0, 1]; run took {time.perf_counter() - start:.0f} s")
+          f"{args.points} points per shape at d/h in [0, 1]; "
+          + (f"read from {', '.join(args.replot)}" if args.replot else f"run took {time.perf_counter() - start:.0f} s"))
     if not args.no_mesh:
         depth, floor = mesh_floor(H)
         print(f"icosphere: subdivisions {ICOSPHERE_SUBDIVISIONS} ({20 * 4 ** ICOSPHERE_SUBDIVISIONS} faces), "
