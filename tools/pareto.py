@@ -442,8 +442,10 @@ def plot(path, summary, scene_particles):
                         ax.annotate(f"{e['method'].split('_')[0]} {e['knob']}", (e[key], e["max_abs_error"]),
                                     fontsize=5)
                 front = sorted((e[key], e["max_abs_error"]) for e in entries if e[f"front_{key}"])
-                if front:
-                    ax.step(*zip(*front), where="post", color=colors[g], linewidth=1.0, label=f"front {g}")
+                if front:                       # ringed, and joined as a staircase
+                    ax.loglog(*zip(*front), linestyle="none", marker="o", markersize=13, markerfacecolor="none",
+                              color=colors[g], label=f"front {g}")
+                    ax.step(*zip(*front), where="post", color=colors[g], linewidth=1.0)
             ax.set_xlabel("ns per particle, f32, cpu" + (f" (+ one rebuild per step / {scene_particles} particles)"
                                                           if key == "ns_with_rebuild" else ""), fontsize=8)
             ax.set_ylabel("max |rho_B error|")
@@ -638,7 +640,8 @@ def main(argv=None):
         depth, floor = mesh_floor(H)
         print(f"icosphere: subdivisions {ICOSPHERE_SUBDIVISIONS} ({20 * 4 ** ICOSPHERE_SUBDIVISIONS} faces), "
               f"R = {H / MESH_H_OVER_R} m (h/R = {MESH_H_OVER_R}); its faces sit up to {depth:.3g} m "
-              f"({depth / H:.2g} h) inside the sphere: the flat faces alone err by up to {floor:.2g} in rho_B")
+              f"({depth / H:.2g} h) inside the sphere: a distance to the flat faces alone errs by up to {floor:.2g} in "
+              f"rho_B (the mesh SDF's smooth_distance correction, on by default, removes most of that)")
     print_table(rows)
     print_summary(summary)
     for key, title in (("ns_per_particle", "evaluation only"), ("ns_with_rebuild", "with a rebuild per step")):
