@@ -452,7 +452,8 @@ def plot(path, summary, scene_particles):
             ax.set_title(("analytic shapes, max over shapes per h/R" if col == 0 else "icosphere mesh")
                          + (": evaluation only" if row == 0 else ": with a map rebuild per step"), fontsize=9)
             handles = [plt.Line2D([], [], linestyle="none", marker=m, color="k", label=name)
-                       for name, m in markers.items() if any(e["method"] == name for e in summary)]
+                       for name, m in markers.items()
+                       if any(e["method"] == name and e["group"] in panel for e in summary)]
             ax.legend(handles=handles + ax.get_legend_handles_labels()[0], fontsize=6)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
