@@ -55,7 +55,8 @@ class DensityMapsBoundary(BodyMapBoundary):
     @classmethod
     def from_config(cls, boundary_config, particles, solids, support_radius):
         b = boundary_config
-        return cls(particles, solids, support_radius, quadrature_nodes=b.quadrature_nodes, factor=b.factor,
+        nodes = 50 if b.quadrature_nodes is None else b.quadrature_nodes      # SPlisHSPlasH's
+        return cls(particles, solids, support_radius, quadrature_nodes=nodes, factor=b.factor,
                    wall_offset=b.wall_offset, spacing=b.map_spacing)
 
     @ti.func

@@ -3,8 +3,9 @@ others (boundary/base.py). A new method registers its class here and adds its na
 from taichi_tube.boundary.density_maps import DensityMapsBoundary
 from taichi_tube.boundary.planar import PlanarBoundary
 from taichi_tube.boundary.tube_maps import TubeMapsBoundary
+from taichi_tube.boundary.volume_maps import VolumeMapsBoundary
 
-METHODS = {cls.name: cls for cls in (TubeMapsBoundary, PlanarBoundary, DensityMapsBoundary)}
+METHODS = {cls.name: cls for cls in (TubeMapsBoundary, PlanarBoundary, DensityMapsBoundary, VolumeMapsBoundary)}
 
 
 def make_boundary(boundary_config, particles, solids, support_radius):

@@ -116,12 +116,14 @@ SolidConfig = Annotated[Union[PlaneSolidConfig, SphereSolidConfig, CylinderSolid
 
 
 class BoundaryConfig(ConfigModel):
-    method: Literal["tube_maps", "planar", "density_maps"] = "tube_maps"   # boundary/factory.py METHODS (a test checks)
+    method: Literal["tube_maps", "planar", "density_maps", "volume_maps"] = "tube_maps"   # boundary/factory.py METHODS (a test checks)
     order: Literal[0, 1, 2] = 2                       # tube_maps only (planar is order 0)
-    # density_maps only (boundary/density_maps.py): Gauss-Legendre nodes per axis of the n^3 quadrature of
-    # Eq. 8 at each map node (SPlisHSPlasH: 50), and the map's node spacing [m] (None: 0.5 h)
-    quadrature_nodes: int = Field(50, ge=1)
+    # density_maps and volume_maps (boundary/density_maps.py, volume_maps.py): Gauss-Legendre nodes per axis of
+    # the n^3 quadrature at each map node (None: SPlisHSPlasH's, 50 for density maps, 30 for volume maps), and
+    # the map's node spacing [m] (None: 0.5 h)
+    quadrature_nodes: Optional[int] = Field(None, ge=1)
     map_spacing: Optional[float] = Field(None, gt=0)
+    volume_scale: float = Field(0.8, gt=0)            # volume_maps only: V_B = scale * integral (SPlisHSPlasH: 0.8)
     curvature_threshold: float = Field(1.0, gt=0)     # drop orders > 0 where |kappa|_max h exceeds it
     factor: float = Field(5.0, gt=0)                  # gamma(s) = 1 - factor s / h (DESIGN.md)
     # Where gamma's ramp (width h/factor) sits, shifted into the solid by wall_offset * h/factor
@@ -134,17 +136,19 @@ class BoundaryConfig(ConfigModel):
     @model_validator(mode="after")
     def _keys_of_method(self):
         # a default value passes (a resolved config lists every key: it must load back)
-        wrong = [(key, method) for key, method in _METHOD_KEYS.items()
-                 if self.method != method and getattr(self, key) != type(self).model_fields[key].default]
+        wrong = [(key, methods) for key, methods in _METHOD_KEYS.items()
+                 if self.method not in methods and getattr(self, key) != type(self).model_fields[key].default]
         if wrong:
-            raise cross_field_error(*[(key, f"is a {method} setting; method {self.method!r} has none"
+            raise cross_field_error(*[(key, f"is {' and '.join(f'a {m} setting' for m in methods)}; method "
+                                            f"{self.method!r} has none"
                                             f"{' (planar is Tube Maps at order 0)' if key == 'order' else ''}: "
-                                            f"remove boundary.{key} or set boundary.method: {method}")
-                                      for key, method in wrong])
+                                            f"remove boundary.{key} or set boundary.method: {' or '.join(methods)}")
+                                      for key, methods in wrong])
         return self
 
 
-_METHOD_KEYS = {"order": "tube_maps", "quadrature_nodes": "density_maps", "map_spacing": "density_maps"}
+_METHOD_KEYS = {"order": ("tube_maps",), "quadrature_nodes": ("density_maps", "volume_maps"),
+                "map_spacing": ("density_maps", "volume_maps"), "volume_scale": ("volume_maps",)}
 
 
 OutputField = Literal["velocity", "density", "pressure", "rho_b", "grad_rho_b"]
