@@ -218,7 +218,9 @@ def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 360
     and x, the positions after the last step, as (n, 3) arrays.
     boundary_density=True adds rho_b, an (n_bodies, n) array of each body's getBoundaryDensity(0, i)
     (rho_B / rho0) after the last step, i.e. computed at the positions that step started from
-    (density-map methods 1 and 3 only; the child fails otherwise).
+    (density-map methods 1 and 3); for volume maps (method 2) boundary_volume, (n_bodies, n), and
+    boundary_xj, (n_bodies, n, 3): each body's getBoundaryVolume(0, i) and getBoundaryXj(0, i), the
+    boundary particle's volume V_B [m^3] and position x_b (0 and the origin where it has none).
     cache_dir: None runs with --no-cache (every map is built); a folder becomes the scene's Cache/
     (a symlink), so a rerun of the same scene loads its maps / boundary samples from there instead.
     """
@@ -254,7 +256,9 @@ def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 360
             result["x0"] = np.load(folder / "x0.npy")
             result["x"] = np.load(folder / "x.npy")
         if boundary_density:
-            result["rho_b"] = np.load(folder / "rho_b.npy")
+            for key in ("rho_b", "boundary_volume", "boundary_xj"):
+                if (folder / f"{key}.npy").is_file():
+                    result[key] = np.load(folder / f"{key}.npy")
     return result
 
 
@@ -288,8 +292,8 @@ def _worker(folder: pathlib.Path, steps: int, want_positions: bool, use_cache: b
     sim = sph.Simulation.getCurrent()
     fm = sim.getFluidModel(0)
     method = sim.getValueInt(sim.BOUNDARY_HANDLING_METHOD)
-    if want_rho_b and method not in (1, 3):
-        raise ValueError(f"boundary_density needs a density-map method (1 or 3), the scene has {method}")
+    if want_rho_b and method not in (1, 2, 3):
+        raise ValueError(f"boundary_density needs a map method (1, 2 or 3), the scene has {method}")
     if want_positions:
         np.save(folder / "x0.npy", fluid_positions(fm))
     before = timers()
@@ -303,9 +307,16 @@ def _worker(folder: pathlib.Path, steps: int, want_positions: bool, use_cache: b
     if want_positions:
         np.save(folder / "x.npy", fluid_positions(fm))
     if want_rho_b:
-        np.save(folder / "rho_b.npy", np.array([[sim.getBoundaryModel(k).getBoundaryDensity(0, i)
-                                                  for i in range(fm.numActiveParticles())]
-                                                 for k in range(sim.numberOfBoundaryModels())], dtype=float))
+        models = [sim.getBoundaryModel(k) for k in range(sim.numberOfBoundaryModels())]
+        n = fm.numActiveParticles()
+        if method == 2:     # volume maps: each fluid particle's boundary particle, volume and position
+            np.save(folder / "boundary_volume.npy",
+                    np.array([[m.getBoundaryVolume(0, i) for i in range(n)] for m in models], dtype=float))
+            np.save(folder / "boundary_xj.npy",
+                    np.array([[m.getBoundaryXj(0, i) for i in range(n)] for m in models], dtype=float))
+        else:
+            np.save(folder / "rho_b.npy", np.array([[m.getBoundaryDensity(0, i) for i in range(n)] for m in models],
+                                                   dtype=float))
 
     after = timers()
     loop_timers = {k: {"calls": v["calls"] - before.get(k, {"calls": 0})["calls"],

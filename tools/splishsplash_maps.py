@@ -18,6 +18,9 @@ The body is one static rigid body with the fluid outside (isWall false, mapInver
   and a 1e-7 s time step, so no particle moves measurably before or during that step: both are
   checked (positions read back after initialisation and after the step). WCSPH computes rho_B
   first thing in its step, as DFSPH does; the two give identical values at step 0 (checked).
+* `boundary_volume_at(mesh, r, resolution, points)`: method 2's (Bender 2019 volume maps) per-particle
+  boundary particle, its volume V_B (getBoundaryVolume) and position x_b (getBoundaryXj), read the same
+  way (tools/volume_map_fidelity.py compares them with ours).
 * `accuracy_table(...)`: those values around a unit icosphere against the exact sphere integral
   (taichi_tube.reference.ground_truth.rho_b_sphere), d measured from the true sphere.
 
@@ -218,6 +221,22 @@ def _boundary_density(mesh_path, particle_radius, resolution, method, tube_map_o
     if method not in DENSITY_METHODS:
         raise ValueError(f"method must be 1 (Koschier 2017) or 3 (Nogina & Sellan 2026), the methods "
                          f"with a per-particle boundary density; got {method!r}")
+    res = _probe(mesh_path, particle_radius, resolution, method, tube_map_order, points, threads=threads)
+    return res["rho_b"][0], res["logged_ms"].get(MAP_PHASES[method], math.nan), _map_readback(res)
+
+
+def boundary_volume_at(mesh_path, particle_radius, resolution, points, *, threads=2):
+    """SPlisHSPlasH's volume map (method 2, Bender 2019) at points (N, 3) around the mesh: (V_B (N,) [m^3],
+    x_b (N, 3), the boundary particle each fluid particle sees, map build ms, the map as logged); V_B = 0
+    where the SDF is outside (0, h). Its rho_B / rho0 is V_B W(x - x_b)."""
+    res = _probe(mesh_path, particle_radius, resolution, 2, 0, points, threads=threads)
+    return (res["boundary_volume"][0], res["boundary_xj"][0], res["logged_ms"].get(MAP_PHASES[2], math.nan),
+            _map_readback(res))
+
+
+def _probe(mesh_path, particle_radius, resolution, method, tube_map_order, points, *, threads):
+    """One step of the obstacle scene with fluid particles on points, checked to be the points in order and
+    not to have moved while the boundary values were read; run_scene's result."""
     pts = np.asarray(points, dtype=float)
     if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0 or not np.all(np.isfinite(pts)):
         raise ValueError(f"points must be a finite (N, 3) array with N >= 1, got shape {pts.shape}")
@@ -233,14 +252,13 @@ def _boundary_density(mesh_path, particle_radius, resolution, method, tube_map_o
     if res["x0"].shape != pts.shape or np.any(placed > 1e-6 * scale):
         raise RuntimeError(f"SPlisHSPlasH's particles are not the points in order (worst offset "
                            f"{placed.max():.3g} m); is z-sort on?")
-    rho_b = res["rho_b"][0]
     moved = np.abs(res["x"] - res["x0"]).max(axis=1)
     if method == 1:     # Koschier 2017 moves a particle with SDF <= 0.1 r onto the surface, rho_B = 0
-        moved[rho_b == 0.0] = 0.0
+        moved[res["rho_b"][0] == 0.0] = 0.0
     if np.any(moved > 1e-4 * particle_radius):
         raise RuntimeError(f"particle {int(moved.argmax())} moved {moved.max():.3g} m in the step that read "
-                           f"rho_B (tolerance 1e-4 r = {1e-4 * particle_radius:.3g} m)")
-    return rho_b, res["logged_ms"].get(MAP_PHASES[method], math.nan), _map_readback(res)
+                           f"the boundary values (tolerance 1e-4 r = {1e-4 * particle_radius:.3g} m)")
+    return res
 
 
 def sphere_points(d_over_h, n_dirs, support_radius, sphere_radius=1.0, seed=0):
