@@ -3,8 +3,15 @@ values computed here independently: the exact V_B of a sphere (a 1D integral ove
 a numpy twin of SPlisHSPlasH's n^3 box rule, the boundary point rule x_b = x - max(Phi + r/2, 2r) n,
 Newton's third law in a tank + ball scene, and a fluid at rest in a box tank.
 
-WRONG_MODELS (each seen to fail, the code patched in a copy and the tests run): see the end of this
-docstring, filled in from those runs.
+Wrong models these tests were run against (boundary/volume_maps.py patched, the file run, then restored):
+- V_B without the 0.8 scale: fails the node, boundary-point and tank-corner tests;
+- g without its W(Phi)/W(0) ramp (1 inside, 0 outside): fails those three and the rest test;
+- x_b at Phi + r (no max(., 2r)): fails the boundary-point, corner and rest tests;
+- x_b at Phi + r/2 without the 2r floor: fails the boundary-point and corner tests;
+- grad rho_B as the full derivative V_B grad W + W grad V_B: fails the boundary-point and third-law tests;
+- grad V_B at the nodes with the wrong sign (the Hermite map then misinterpolates): fails the node,
+  boundary-point and corner tests;
+- the normal flipped (x_b on the fluid side): fails the boundary-point and rest tests.
 """
 import math
 
@@ -22,8 +29,8 @@ from taichi_tube.sph.particles import FluidParticles
 R = 0.0125
 H = 4 * R
 N = 300
-NODES = 16                      # quadrature nodes per axis (SPlisHSPlasH: 30; small here: build time)
-SCALE = 0.8
+NODES = 16                      # quadrature nodes per axis (SPlisHSPlasH's: 16)
+SCALE = 0.8                     # not the default (1): the scale must be applied
 WALL_OFFSET = 0.8
 DELTA = WALL_OFFSET * H / 5.0   # the model's shift into the solid (as the other methods)
 BALL_RADIUS = 0.25
@@ -189,6 +196,18 @@ def test_unbounded_solids_are_refused_naming_the_key():
         VolumeMapsBoundary(FluidParticles(4, R), SolidSet([floor], H), H, quadrature_nodes=2)
 
 
+def test_volume_maps_keys_belong_to_it():
+    """volume_scale is volume_maps' own key; quadrature_nodes and map_spacing are shared with density_maps;
+    quadrature_nodes left out: the method's own default (volume maps 16, density maps 50)."""
+    from taichi_tube.config.schema import BoundaryConfig
+    with pytest.raises(ValueError, match="volume_scale.*a volume_maps setting"):
+        BoundaryConfig.model_validate({"method": "density_maps", "volume_scale": 0.5})
+    with pytest.raises(ValueError, match="map_spacing.*a density_maps setting and a volume_maps setting"):
+        BoundaryConfig.model_validate({"method": "tube_maps", "map_spacing": 0.01})
+    b = BoundaryConfig.model_validate({"method": "volume_maps", "map_spacing": 0.01, "volume_scale": 0.7})
+    assert b.quadrature_nodes is None and b.volume_scale == 0.7
+
+
 SCENE = """
 simulation:
   particle_radius: 0.02
@@ -223,6 +242,7 @@ def test_scene_with_volume_maps_keeps_the_third_law(scene_sim):
     the ball are minus the boundary's on the fluid (each contact at x_b, on the line of action), to round-off."""
     sim = scene_sim
     assert isinstance(sim.parts.boundary, VolumeMapsBoundary) and sim.parts.boundary.n == 8
+    assert sim.parts.boundary.scale == 1.0 and sim.parts.boundary.delta == pytest.approx(0.8 * 0.08 / 5)
     loaded = np.zeros(2, dtype=bool)
     for step in range(THIRD_LAW_STEPS):
         sim.step()
@@ -250,6 +270,7 @@ def test_fluid_at_rest_in_the_tank_stays(scene_sim):
     assert boundary.count_inside() == 0 and boundary.leak_counts()[0] == 0
     rho = out["rho"] / sim.particles.rho0
     sink = start[1] - out["x"].mean(axis=0)[1]
-    print("rho / rho0 mean", rho.mean(), "max", rho.max(), "sink / r", sink / sim.particles.particle_radius)
+    # measured: mean 0.969, max 1.19, sink 0.50 r (the tank's edges hold the densest particles: one boundary
+    # particle per solid carries the corner's whole V_B along one face's normal)
     assert abs(rho.mean() - 1.0) < 0.05 and rho.max() < 1.5
     assert abs(sink) < sim.particles.particle_radius

@@ -8,8 +8,13 @@ precomputed at the nodes of a body-frame grid (boundary/body_maps.py, shared wit
 interpolated per particle; the boundary acts as one particle of volume V_B at the boundary point
 x_b = x_i - max(Phi + r/2, 2r) n (n the SDF's normal, r the particle radius), for 0 < Phi < h.
 
-- Nodes: V_B by SPlisHSPlasH's rule, n^3 Gauss-Legendre nodes over [-h, h]^3 (n = quadrature_nodes,
-  SPlisHSPlasH 30) with the nodes outside the ball dropped, times ``scale`` (SPlisHSPlasH 0.8). Band
+- Nodes: V_B by SPlisHSPlasH's rule, n^3 Gauss-Legendre nodes over [-h, h]^3 (n = quadrature_nodes)
+  with the nodes outside the ball dropped, times ``scale``. SPlisHSPlasH calls
+  GaussQuadrature::integrate(f, box, 30), 30 being the rule's polynomial degree, which takes
+  gaussian_n_1[30] = 16 points per axis (Utilities/GaussQuadrature.cpp): default n = 16. Its source
+  multiplies by 0.8, but the 2.19.0 wheel's V_B is the plain integral (tools/volume_map_fidelity.py:
+  ours at scale 1 and n = 16 is within 0.8 % of the kernel ball's volume of its V_B, at scale 0.8 off
+  by 20 %, as its density map dropped the 0.8 too, REFERENCES.md): default scale 1. Band
   nodes: -(delta + 2 spacing) < Phi < 2h - delta; beyond, V_B is exactly 0. The Hermite interpolant
   also wants grad V_B at the nodes: the ball moves with x, so (Reynolds) grad V_B = scale h^2
   oint g(Phi(x + h u)) u dOmega over the unit sphere, taken with n Gauss-Legendre nodes in u_z times
@@ -48,7 +53,8 @@ from taichi_tube import runtime
 from taichi_tube.boundary.body_maps import BodyMapBoundary
 from taichi_tube.sph.kernel import cubic_grad_w, cubic_w
 
-DEFAULT_SCALE = 0.8              # SPlisHSPlasH's factor on the integral
+DEFAULT_SCALE = 1.0              # SPlisHSPlasH 2.19.0's factor on the integral (its older sources: 0.8)
+DEFAULT_NODES = 16               # SPlisHSPlasH's degree-30 Gauss rule: 16 points per axis
 BOUNDARY_POINT_DEPTH = 0.5       # x r: x_b lies Phi + r/2 from x_i ...
 MIN_BOUNDARY_DISTANCE = 2.0      # x r: ... and at least 2 r (one particle diameter)
 
@@ -59,7 +65,7 @@ class VolumeMapsBoundary(BodyMapBoundary):
 
     name = "volume_maps"
 
-    def __init__(self, particles, solids, support_radius, quadrature_nodes=30, scale=DEFAULT_SCALE, factor=5.0,
+    def __init__(self, particles, solids, support_radius, quadrature_nodes=DEFAULT_NODES, scale=DEFAULT_SCALE, factor=5.0,
                  wall_offset=0.0, spacing=None):
         super().__init__(particles, solids, support_radius)
         if int(quadrature_nodes) < 1:
@@ -83,7 +89,7 @@ class VolumeMapsBoundary(BodyMapBoundary):
     @classmethod
     def from_config(cls, boundary_config, particles, solids, support_radius):
         b = boundary_config
-        nodes = 30 if b.quadrature_nodes is None else b.quadrature_nodes
+        nodes = DEFAULT_NODES if b.quadrature_nodes is None else b.quadrature_nodes
         return cls(particles, solids, support_radius, quadrature_nodes=nodes, scale=b.volume_scale,
                    factor=b.factor, wall_offset=b.wall_offset, spacing=b.map_spacing)
 

@@ -119,11 +119,11 @@ class BoundaryConfig(ConfigModel):
     method: Literal["tube_maps", "planar", "density_maps", "volume_maps"] = "tube_maps"   # boundary/factory.py METHODS (a test checks)
     order: Literal[0, 1, 2] = 2                       # tube_maps only (planar is order 0)
     # density_maps and volume_maps (boundary/density_maps.py, volume_maps.py): Gauss-Legendre nodes per axis of
-    # the n^3 quadrature at each map node (None: SPlisHSPlasH's, 50 for density maps, 30 for volume maps), and
-    # the map's node spacing [m] (None: 0.5 h)
+    # the n^3 quadrature at each map node (None: 50 for density maps; 16 for volume maps, SPlisHSPlasH's degree-30
+    # rule), and the map's node spacing [m] (None: 0.5 h)
     quadrature_nodes: Optional[int] = Field(None, ge=1)
     map_spacing: Optional[float] = Field(None, gt=0)
-    volume_scale: float = Field(0.8, gt=0)            # volume_maps only: V_B = scale * integral (SPlisHSPlasH: 0.8)
+    volume_scale: float = Field(1.0, gt=0)            # volume_maps only: V_B = scale * integral (SPlisHSPlasH 2.19: 1)
     curvature_threshold: float = Field(1.0, gt=0)     # drop orders > 0 where |kappa|_max h exceeds it
     factor: float = Field(5.0, gt=0)                  # gamma(s) = 1 - factor s / h (DESIGN.md)
     # Where gamma's ramp (width h/factor) sits, shifted into the solid by wall_offset * h/factor
