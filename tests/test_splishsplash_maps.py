@@ -108,6 +108,24 @@ def test_value_belongs_to_its_point(probe, meshes):
     np.testing.assert_array_equal(flipped, values[(3, 2)][::-1])
 
 
+def test_volume_map_boundary_particle_per_point(probe, meshes):
+    """Method 2 (volume maps): per point at 0 < d < h a boundary particle of volume V_B > 0, falling away
+    from the sphere, at x_b = x - max(d + r/2, 2r) n (n radial; within 0.2 r: a 1 h map of a 1280-face
+    icosphere); reversing the points reverses both."""
+    pts, res, _ = probe
+    volume, x_b, _, _ = spm.boundary_volume_at(meshes[3], R_PARTICLE, res, pts)
+    assert volume.shape == (len(pts),) and x_b.shape == (len(pts), 3)
+    rows = volume.reshape(N_DIRS, len(D_OVER_H))
+    assert np.all(rows > 0) and np.all(np.diff(rows, axis=1) < 0), rows
+    d = np.linalg.norm(pts, axis=1) - 1.0
+    normal = pts / np.linalg.norm(pts, axis=1, keepdims=True)
+    expected = pts - np.maximum(d + 0.5 * R_PARTICLE, 2.0 * R_PARTICLE)[:, None] * normal
+    assert np.abs(x_b - expected).max() < 0.2 * R_PARTICLE
+    flipped, flipped_x, _, _ = spm.boundary_volume_at(meshes[3], R_PARTICLE, res, pts[::-1])
+    np.testing.assert_array_equal(flipped, volume[::-1])
+    np.testing.assert_array_equal(flipped_x, x_b[::-1])
+
+
 @pytest.mark.parametrize("kw, word", [({"method": 2}, "method"), ({"points": np.zeros((3, 2))}, "points"),
                                       ({"points": np.full((1, 3), 9.0)}, "domain"),
                                       ({"resolution": (4, 4)}, "resolution"),

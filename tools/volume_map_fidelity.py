@@ -122,7 +122,7 @@ def report(t):
     mesh_d = t["mesh_d"]
     def phi_error(x_b):
         d_b = np.linalg.norm(t["points"] - x_b, axis=1)
-        on = both & (d_b > 2.0 * t["r"] + 1e-9)
+        on = both & (d_b > 2.0 * t["r"] * (1.0 + 1e-4))      # off the 2r floor (SPlisHSPlasH: float32)
         return np.abs(d_b[on] - 0.5 * t["r"] - mesh_d[on]) / t["r"]
     lines = [f"unit icosphere, h = {h:g} (h/R), r = {t['r']:g}; SPlisHSPlasH map {'x'.join(map(str, t['resolution']))} "
              f"cells of {t['cell'].max() / h:.3f} h (built in {t['their_map_ms']:.0f} ms); ours: spacing = that "
