@@ -4,9 +4,10 @@ from taichi_tube.boundary.akinci import AkinciBoundary
 from taichi_tube.boundary.density_maps import DensityMapsBoundary
 from taichi_tube.boundary.planar import PlanarBoundary
 from taichi_tube.boundary.tube_maps import TubeMapsBoundary
+from taichi_tube.boundary.volume_maps import VolumeMapsBoundary
 
 METHODS = {cls.name: cls for cls in (TubeMapsBoundary, PlanarBoundary, DensityMapsBoundary,
-                                         AkinciBoundary)}
+                                         VolumeMapsBoundary, AkinciBoundary)}
 
 
 def make_boundary(boundary_config, particles, solids, support_radius):
