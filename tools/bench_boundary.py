@@ -5,7 +5,7 @@ of Tube Maps over the others, all methods in the same run on the same machine.
     python tools/bench_boundary.py [--scenes pulsating stretching soft_float soft_drop_pad soft_obstacle_wave]
                                    [--particles 50000] [--triangles N]
                                    [--methods tube_maps tube_maps_grid density_maps:50 density_maps:8
-                                              volume_maps:30 volume_maps:8 akinci]
+                                              volume_maps:16 volume_maps:8 akinci]
                                    [--steps 3] [--warmup 1] [--repeats 1] [--csv PATH]
 
 Scenes (configs/): pulsating_sphere_tank, stretching_shapes_dam_break (prescribed deformation, the
@@ -60,7 +60,7 @@ from taichi_tube import load_scene, runtime  # noqa: E402
 SCENES = {"pulsating": "pulsating_sphere_tank.yaml", "stretching": "stretching_shapes_dam_break.yaml",
           "soft_float": "soft_float.yaml", "soft_drop_pad": "soft_drop_pad.yaml",
           "soft_obstacle_wave": "soft_obstacle_wave.yaml"}
-DEFAULT_METHODS = ["tube_maps", "tube_maps_grid", "density_maps:50", "density_maps:8", "volume_maps:30",
+DEFAULT_METHODS = ["tube_maps", "tube_maps_grid", "density_maps:50", "density_maps:8", "volume_maps:16",
                    "volume_maps:8", "akinci"]
 REFRESH_PHASES = ("geometry", "soft_surface")
 TUBE = ("tube_maps", "tube_maps_grid")

@@ -40,11 +40,11 @@ from taichi_tube import load_scene, runtime  # noqa: E402
 SCENES = {"slide": ROOT / "configs" / "sliding_particle_incline.yaml",
           "roll": ROOT / "configs" / "rolling_particle_cylinder.yaml",
           "drop": ROOT / "configs" / "rigid_sphere_block.yaml"}
-DEFAULT_METHODS = {"slide": ["tube_maps", "tube_maps:0", "density_maps:50", "density_maps:8", "volume_maps:30",
+DEFAULT_METHODS = {"slide": ["tube_maps", "tube_maps:0", "density_maps:50", "density_maps:8", "volume_maps:16",
                              "akinci"],
-                   "roll": ["tube_maps", "tube_maps:0", "density_maps:50", "density_maps:8", "volume_maps:30",
+                   "roll": ["tube_maps", "tube_maps:0", "density_maps:50", "density_maps:8", "volume_maps:16",
                             "akinci"],
-                   "drop": ["density_maps:50", "tube_maps", "density_maps:8", "volume_maps:30", "volume_maps:8",
+                   "drop": ["density_maps:50", "tube_maps", "density_maps:8", "volume_maps:16", "volume_maps:8",
                             "akinci"]}
 INCLINE_DEG = 20.0
 CAPSULE_HALF_LENGTH = 1.5
