@@ -18,9 +18,11 @@ roll: one particle rolls down a solid cylinder (h/R = 0.2). The map and particle
   bounded solid, so every method gets the same capsule (the cylinder, 3 m long, the particle at its
   middle). Polar angle from the top between 5 and 40 degrees (a frictionless point leaves at 48.2): d
   (mean, std, largest step change, / h), and the jitter of its speed along the arc.
-drop: the rigid sphere (R = 0.1 m, density 500) dropped into a block of water; its height y(t) per method,
-  the largest |y - y_ref| over the run (/ particle radius r) with the reference density_maps:50 (the
-  first density-map entry of --methods), and the boundary phase's ms per step.
+drop: the rigid sphere (R = 0.1 m, density 500) dropped into a block of water; per method the height y(t)
+  of its body frame (SolidSet.pose: for an analytic sphere, its centre's displacement from the start),
+  its lowest and final value, the largest |y - y_ref| over the run (/ particle radius r) with the
+  reference density_maps:50 (the first density-map entry of --methods), and the boundary phase's ms
+  per step.
 """
 import argparse
 import csv
