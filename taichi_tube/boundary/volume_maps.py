@@ -43,6 +43,13 @@ How our DFSPH (sph/dfsph.py) consumes this against SPlisHSPlasH's TimeStepDFSPH 
   SPlisHSPlasH's mapThickness moves it the other way; wall_offset 0 is SPlisHSPlasH's model;
   (5) a particle found at Phi <= 0 is pushed out by boundary/base.py's push_out (to 0.1 r, normal
   velocity into the wall removed), SPlisHSPlasH lifts it by min(2r - Phi, 0.1 r) and zeroes its velocity.
+
+Against SPlisHSPlasH 2.19.0 (tools/volume_map_fidelity.py --subdivisions 4 --h-over-r 0.2 --cell 1.0: unit
+icosphere, 160 points at d in [0.05, 1] h, both maps on 1 h cells, n = 16, scale 1, wall_offset 0): V_B
+within 0.76 % of the kernel ball's volume (mean 0.27 %), x_b within 0.09 r, rho_B within 0.029 (mean
+0.0053). rho_B = V_B W(d_b) is steep in d_b (about 7/h per unit of Phi near the wall), so the two SDFs
+(each within 0.016 r of the mesh's exact distance) account for up to 0.028 of it; the two interpolations
+of V_B (and the SDF the integrand samples) for up to 0.020.
 """
 import math
 
