@@ -49,7 +49,10 @@ icosphere, 160 points at d in [0.05, 1] h, both maps on 1 h cells, n = 16, scale
 within 0.76 % of the kernel ball's volume (mean 0.27 %), x_b within 0.09 r, rho_B within 0.029 (mean
 0.0053). rho_B = V_B W(d_b) is steep in d_b (about 7/h per unit of Phi near the wall), so the two SDFs
 (each within 0.016 r of the mesh's exact distance) account for up to 0.028 of it; the two interpolations
-of V_B (and the SDF the integrand samples) for up to 0.020.
+of V_B (and the SDF the integrand samples) for up to 0.020. On 0.5 h cells with our mesh SDF grid at
+0.125 h (--cell 0.5 --sdf-cell 0.125): V_B within 0.15 % (mean 0.05 %), rho_B within 0.024 (mean 0.0019),
+of which V_B's part 0.004; the rest is where Phi + r/2 is just above the 2r floor (d = 0.4-0.55 h), from
+the two SDFs (ours within 0.007 r of the exact distance, SPlisHSPlasH's cubic one within 0.013 r).
 """
 import math
 
