@@ -20,7 +20,7 @@ roll: one particle rolls down a solid cylinder (h/R = 0.2). The map and particle
   (mean, std, largest step change, / h), and the jitter of its speed along the arc.
 drop: the rigid sphere (R = 0.1 m, density 500) dropped into a block of water; per method the height y(t)
   of its body frame (SolidSet.pose: for an analytic sphere, its centre's displacement from the start),
-  its lowest and final value, the largest |y - y_ref| over the run (/ particle radius r) with the
+  its lowest and final value, the largest and mean |y - y_ref| over the run (/ particle radius r) with the
   reference density_maps:50 (the first density-map entry of --methods), and the boundary phase's ms
   per step.
 """
@@ -190,7 +190,9 @@ def main(argv=None):
         for label, row in rows:
             t, y = row.pop("_path")
             common = (t >= t_ref[0]) & (t <= t_ref[-1])
-            row[f"max |y - y({ref_label})| / r"] = np.max(np.abs(y[common] - np.interp(t[common], t_ref, y_ref))) / r
+            gap = np.abs(y[common] - np.interp(t[common], t_ref, y_ref)) / r
+            row[f"max |y - y({ref_label})| / r"] = gap.max()
+            row["mean |y - y_ref| / r"] = gap.mean()
     else:
         for _, row in rows:
             row.pop("_path", None)
