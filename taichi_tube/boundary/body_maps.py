@@ -10,8 +10,12 @@ the cross derivatives ("twists") and the interpolation. A method says what a nod
   beyond the reach): the twists use only those.
 - Twists: central differences of the node gradients (each pair's two differences averaged; f_xyz from
   the three components' second differences), zero next to an unknown node or the grid's edge.
-- Interpolation (:meth:`_interpolate`): tensor cubic Hermite over the cell's corners from node values,
-  gradients and twists (geometry/hermite.py), the gradient being the interpolant's own.
+- Interpolation (:meth:`_interpolate`, ``interpolation``): ``hermite``, tensor cubic Hermite over the
+  cell's corners from node values, gradients and twists (geometry/hermite.py); or ``cubic_lagrange``,
+  SPlisHSPlasH's (Discregrid's) 32-node cubic serendipity element from values alone
+  (geometry/cubic_lagrange.py), whose nodes are the corners and 2 per cell edge (at 1/3 and 2/3): rows
+  after the corners, per axis a block of 2 (shape_a - 1) prod(shape_b) edge nodes (:meth:`_edge_row`),
+  about 7 nodes per cell to integrate instead of 1. Either way the gradient is the interpolant's own.
 - The solid shrunk by delta (boundary.wall_offset, as Tube Maps' ramp shift, boundary/tube.py):
   :meth:`_phi` is its signed distance in the body frame (Phi + delta for smooth shapes; a box shrunk
   itself, half-extents -+ delta, since a box's Phi + delta is no distance beyond an edge or corner).
@@ -26,11 +30,12 @@ import taichi as ti
 
 from taichi_tube import runtime
 from taichi_tube.boundary.base import BoundaryMethod
-from taichi_tube.geometry import hermite, shapes
+from taichi_tube.geometry import cubic_lagrange, hermite, shapes
 
 DEFAULT_SPACING = 0.5        # x h
 CELLS_BEYOND_REACH = 2       # an analytic solid's map: its bounds, grown by the reach and this many cells
 CELLS_INSIDE = 2             # band nodes: this many cells deeper than the wall
+INTERPOLATIONS = ("hermite", "cubic_lagrange")
 
 
 @ti.data_oriented
@@ -38,21 +43,34 @@ class BodyMapBoundary(BoundaryMethod):
     """A boundary method whose per-solid values live on body-frame node grids (see the module docstring).
     Subclasses call :meth:`_init_maps` and define ``_node_value(o, x_b)`` (a ti.func)."""
 
-    def _init_maps(self, spacing, delta, reach):
-        """Lay out every solid's grid (``spacing`` [m], None: 0.5 h) and build it: band nodes are those
-        with -band_inside < Phi < reach, band_inside = delta + CELLS_INSIDE spacing (push-out keeps
-        particles above -delta, so no particle's cell reaches deeper); delta [m] is the wall's shift
-        into the solid."""
+    def _init_maps(self, spacing, delta, reach, interpolation="hermite", boxes=None):
+        """Lay out every solid's grid (``spacing`` [m], None: 0.5 h; ``boxes``: per solid the body-frame
+        (lo, hi) its grid starts at and covers, None: :meth:`_body_box`) for ``interpolation`` (one of
+        INTERPOLATIONS) and build it: band nodes are those with -band_inside < Phi < reach,
+        band_inside = delta + CELLS_INSIDE spacing (push-out keeps particles above -delta, so no
+        particle's cell reaches deeper); delta [m] is the wall's shift into the solid."""
         solids = self.solids
+        if interpolation not in INTERPOLATIONS:
+            raise ValueError(f"boundary.map_interpolation: must be one of {', '.join(INTERPOLATIONS)} "
+                             f"(got {interpolation!r})")
+        self.interpolation = interpolation
         self.delta = float(delta)
         self.reach = float(reach)
         self.spacing = DEFAULT_SPACING * self.h if spacing is None else float(spacing)
         if not self.spacing > 0:
             raise ValueError(f"boundary.map_spacing: must be > 0 (got {spacing!r})")
         self.band_inside = self.delta + CELLS_INSIDE * self.spacing
-        boxes = [self._body_box(o) for o in range(solids.num_solids)]
+        if boxes is None:
+            boxes = [self._body_box(o) for o in range(solids.num_solids)]
+        boxes = [(np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)) for lo, hi in boxes]
+        if len(boxes) != solids.num_solids:
+            raise ValueError(f"boxes: one (lo, hi) per solid ({solids.num_solids}), got {len(boxes)}")
         grid_shapes = [np.floor((hi - lo) / self.spacing).astype(np.int64) + 2 for lo, hi in boxes]
-        counts = [int(np.prod(s)) for s in grid_shapes]
+        corners = [int(np.prod(s)) for s in grid_shapes]
+        # cubic_lagrange: after the corners, per axis a, 2 nodes on each of the (s_a - 1) prod(s_b) edges
+        edges = [[2 * int(np.prod(s)) // int(s[a]) * int(s[a] - 1) if interpolation == "cubic_lagrange" else 0
+                  for a in range(3)] for s in grid_shapes]
+        counts = [c + sum(e) for c, e in zip(corners, edges)]
         self.node_begin = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         real = runtime.real()
         count = max(solids.num_solids, 1)
@@ -60,9 +78,10 @@ class BodyMapBoundary(BoundaryMethod):
         self.map_lower = ti.Vector.field(3, real, count)
         self.map_shape = ti.Vector.field(3, ti.i32, count)
         self.map_offset = ti.field(ti.i32, count + 1)
+        self.edge_begin = ti.Vector.field(3, ti.i32, count)   # first row of each axis's edge nodes
         self.node_value = ti.field(real, rows)
         self.node_grad = ti.Vector.field(3, real, rows)
-        self.node_twist = ti.Vector.field(4, real, rows)   # f_yz, f_xz, f_xy, f_xyz
+        self.node_twist = ti.Vector.field(4, real, rows if interpolation == "hermite" else 1)   # f_yz, f_xz, f_xy, f_xyz
         self.node_known = ti.field(ti.i8, rows)             # value exact: band or beyond reach
         self.band_nodes = ti.field(ti.i32, count)           # integrated at the last build of each solid
         # the solid shrunk by delta: an analytic shape's packed params and the shift added to its distance
@@ -72,6 +91,8 @@ class BodyMapBoundary(BoundaryMethod):
             self.map_lower.from_numpy(np.array([lo for lo, _ in boxes], dtype=runtime.np_real()))
             self.map_shape.from_numpy(np.array(grid_shapes, dtype=np.int32))
             self.map_offset.from_numpy(self.node_begin.astype(np.int32))
+            self.edge_begin.from_numpy(np.array([self.node_begin[o] + c + np.concatenate([[0], np.cumsum(e)[:2]])
+                                                 for o, (c, e) in enumerate(zip(corners, edges))], dtype=np.int32))
             shrunk = [self._shrunk_solid(o) for o in range(solids.num_solids)]
             self.shrunk_params.from_numpy(np.stack([p for p, _ in shrunk]).astype(runtime.np_real()))
             self.shrunk_shift.from_numpy(np.array([d for _, d in shrunk], dtype=runtime.np_real()))
@@ -118,7 +139,8 @@ class BodyMapBoundary(BoundaryMethod):
         """Integrate solid o's band nodes again (at construction; after a deforming mesh's refresh)."""
         start = time.perf_counter()
         self._build(o)
-        self._twists(o)
+        if self.interpolation == "hermite":
+            self._twists(o)
         ti.sync()
         self.build_seconds[o] += time.perf_counter() - start
         self.builds[o] += 1
@@ -143,12 +165,44 @@ class BodyMapBoundary(BoundaryMethod):
         shape = self.map_shape[o]
         return self.map_offset[o] + (I[0] * shape[1] + I[1]) * shape[2] + I[2]
 
+    @ti.func
+    def _edges(self, o, a: ti.template()):
+        """How many axis-a edges solid o's grid has per axis: its shape, s_a - 1 along a."""
+        edges = self.map_shape[o]
+        edges[a] -= 1
+        return edges
+
+    @ti.func
+    def _edge_row(self, o, a: ti.template(), I, t):
+        """Row of the edge node t (0: at 1/3, 1: at 2/3) on solid o's axis-a edge from corner I."""
+        edges = self._edges(o, a)
+        return self.edge_begin[o][a] + 2 * ((I[0] * edges[1] + I[1]) * edges[2] + I[2]) + t
+
+    @ti.func
+    def _position(self, o, r):
+        """Body-frame position of solid o's node row r (a corner, or a cubic_lagrange edge node)."""
+        shape = self.map_shape[o]
+        corners = shape[0] * shape[1] * shape[2]
+        x = self.map_lower[o] + self.spacing * self._node(o, ti.min(r, corners - 1))
+        if ti.static(self.interpolation == "cubic_lagrange"):
+            if r >= corners:
+                e = self.map_offset[o] + r                  # the absolute row, against edge_begin
+                for a in ti.static(range(3)):
+                    edges = self._edges(o, a)
+                    k = e - self.edge_begin[o][a]
+                    if k >= 0 and k < 2 * edges[0] * edges[1] * edges[2]:
+                        cell = k // 2
+                        I = ti.Vector([cell // (edges[1] * edges[2]), (cell // edges[2]) % edges[1], cell % edges[2]])
+                        x = self.map_lower[o] + self.spacing * I
+                        x[a] += self.spacing * (1.0 + (k % 2)) / 3.0
+        return x
+
     @ti.kernel
     def _build(self, o: ti.i32):
         first = self.map_offset[o]
         self.band_nodes[o] = 0
         for r in range(self.map_offset[o + 1] - first):
-            x_b = self.map_lower[o] + self.spacing * self._node(o, r)
+            x_b = self._position(o, r)
             phi = self.solids.body_phi(o, x_b)             # the real surface's distance (reach: from it)
             value, grad = 0.0 * x_b[0], 0.0 * x_b
             if phi > -self.band_inside and phi < self.reach:
@@ -203,8 +257,30 @@ class BodyMapBoundary(BoundaryMethod):
         value, grad = 0.0 * x_b[0], 0.0 * x_b
         if inside:
             base = ti.min(ti.cast(ti.floor(q), ti.i32), shape - 2)
-            value, grad = self._hermite(o, base, q - base)
+            if ti.static(self.interpolation == "hermite"):
+                value, grad = self._hermite(o, base, q - base)
+            else:
+                value, grad = self._cubic_lagrange(o, base, q - base)
         return value, grad
+
+    @ti.func
+    def _cubic_lagrange(self, o, base, frac):
+        """Discregrid's 32-node cubic serendipity element in solid o's cell ``base`` at fractions ``frac``,
+        from the values at its corners and edge nodes (geometry/cubic_lagrange.py): (value, gradient [1/m])."""
+        xi = 2.0 * frac - 1.0                            # the reference cell [-1, 1]^3
+        value, grad = 0.0 * frac[0], 0.0 * frac
+        for k in ti.static(range(cubic_lagrange.NUM_NODES)):
+            a = ti.static(cubic_lagrange.EDGE_AXIS[k])
+            corner = ti.Vector(cubic_lagrange.CORNER[k], ti.i32)
+            row = 0
+            if ti.static(a < 0):
+                row = self._row(o, base + corner)
+            else:
+                row = self._edge_row(o, a, base + corner, cubic_lagrange.EDGE_T[k])
+            w, dw = cubic_lagrange.weight(xi, k)
+            value += self.node_value[row] * w
+            grad += self.node_value[row] * dw
+        return value, grad * (2.0 / self.spacing)
 
     @ti.func
     def _hermite(self, o, base, frac):

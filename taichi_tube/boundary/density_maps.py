@@ -15,10 +15,12 @@ The node grid, its build loop, twists, interpolation and rebuild timing are boun
   (boundary/density_map.py), with Phi the solid's own signed distance in its body frame
   (SolidSet.body_phi: exact for analytic shapes and box tanks, whose edges and corners are thus
   counted once, with no Tube-Maps-style edge correction; a mesh's SDF grid sampled trilinearly).
-- Per particle: tensor cubic Hermite interpolation of values and gradients over the cell's corners
-  (geometry/hermite.py, the scheme of the mesh grid values), the gradient being the interpolant's own.
-  SPlisHSPlasH interpolates its density map with 32-node cubic serendipity elements from values alone
-  (Discregrid), its gradient the element's derivative; both are cubic in each axis.
+- Per particle (``interpolation``, boundary.map_interpolation): ``hermite``, tensor cubic Hermite
+  interpolation of values and gradients over the cell's corners (geometry/hermite.py, the scheme of the
+  mesh grid values); or ``cubic_lagrange``, as SPlisHSPlasH: Discregrid's 32-node cubic serendipity
+  element from values alone at the corners and 2 nodes per cell edge (geometry/cubic_lagrange.py), about
+  7 band nodes per cell to integrate. Either way the gradient is the interpolant's own. ``boxes``
+  (tools): per solid the body-frame box the grid starts at, e.g. SPlisHSPlasH's map domain.
 - wall_offset: as Tube Maps (boundary/tube.py), Eq. 8 is taken for the solid shrunk by
   delta = wall_offset h / factor (gamma(Phi + delta) for smooth shapes; a box's half-extents -+ delta),
   so the methods compare at the same wall.
@@ -43,20 +45,21 @@ class DensityMapsBoundary(BodyMapBoundary):
     name = "density_maps"
 
     def __init__(self, particles, solids, support_radius, quadrature_nodes=50, factor=5.0, wall_offset=0.0,
-                 spacing=None):
+                 spacing=None, interpolation="hermite", boxes=None):
         super().__init__(particles, solids, support_radius)
         h, factor = self.h, float(factor)
         self.quadrature = DensityMapQuadrature(quadrature_nodes, factor)
         delta = h * float(wall_offset) / factor
         self.inside_depth = delta
-        self._init_maps(spacing, delta, reach=h * (1.0 + 1.0 / factor) - delta)
+        self._init_maps(spacing, delta, reach=h * (1.0 + 1.0 / factor) - delta, interpolation=interpolation,
+                        boxes=boxes)
         self.node_rho = self.node_value                       # the map's values are rho_B
 
     @classmethod
     def from_config(cls, boundary_config, particles, solids, support_radius):
         b = boundary_config
         return cls(particles, solids, support_radius, quadrature_nodes=b.quadrature_nodes, factor=b.factor,
-                   wall_offset=b.wall_offset, spacing=b.map_spacing)
+                   wall_offset=b.wall_offset, spacing=b.map_spacing, interpolation=b.map_interpolation)
 
     @ti.func
     def _node_value(self, o, x_b):

@@ -119,9 +119,11 @@ class BoundaryConfig(ConfigModel):
     method: Literal["tube_maps", "planar", "density_maps"] = "tube_maps"   # boundary/factory.py METHODS (a test checks)
     order: Literal[0, 1, 2] = 2                       # tube_maps only (planar is order 0)
     # density_maps only (boundary/density_maps.py): Gauss-Legendre nodes per axis of the n^3 quadrature of
-    # Eq. 8 at each map node (SPlisHSPlasH: 50), and the map's node spacing [m] (None: 0.5 h)
+    # Eq. 8 at each map node (SPlisHSPlasH: 50), and the map's node spacing [m] (None: 0.5 h); its
+    # interpolation: cubic Hermite from node values + gradients, or SPlisHSPlasH's 32-node cubic element
     quadrature_nodes: int = Field(50, ge=1)
     map_spacing: Optional[float] = Field(None, gt=0)
+    map_interpolation: Literal["hermite", "cubic_lagrange"] = "hermite"
     curvature_threshold: float = Field(1.0, gt=0)     # drop orders > 0 where |kappa|_max h exceeds it
     factor: float = Field(5.0, gt=0)                  # gamma(s) = 1 - factor s / h (DESIGN.md)
     # Where gamma's ramp (width h/factor) sits, shifted into the solid by wall_offset * h/factor
@@ -144,7 +146,8 @@ class BoundaryConfig(ConfigModel):
         return self
 
 
-_METHOD_KEYS = {"order": "tube_maps", "quadrature_nodes": "density_maps", "map_spacing": "density_maps"}
+_METHOD_KEYS = {"order": "tube_maps", "quadrature_nodes": "density_maps", "map_spacing": "density_maps",
+                "map_interpolation": "density_maps"}
 
 
 OutputField = Literal["velocity", "density", "pressure", "rho_b", "grad_rho_b"]

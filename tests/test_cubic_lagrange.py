@@ -1,0 +1,201 @@
+"""The 32-node cubic serendipity element (geometry/cubic_lagrange.py, Discregrid's, SPlisHSPlasH's map
+interpolation) and density maps with boundary.map_interpolation: cubic_lagrange (boundary/body_maps.py).
+
+Expected values are analytic (polynomials) or the exact integral of Eq. 8 (reference.ground_truth); the
+sphere's tolerance is derived: interpolating the exact profile's node values errs by E (measured here
+with the element's numpy twin, itself checked against the polynomials), and the quadrature's node
+errors e add at most Lambda e (Lambda = max sum |N_k|, the element's Lebesgue constant; for the
+gradient max sum |grad N_k|).
+
+Wrong models these tests were run against (a copy of the tree, patched): see the final report of
+wp/fidelity; each is listed at the test that caught it.
+"""
+import itertools
+
+import numpy as np
+import pytest
+import taichi as ti
+
+from taichi_tube import config, runtime
+from taichi_tube.boundary.body_maps import BodyMapBoundary
+from taichi_tube.boundary.density_maps import DensityMapsBoundary
+from taichi_tube.geometry import cubic_lagrange as cl
+from taichi_tube.reference import ground_truth as gt
+from taichi_tube.solids.solid_set import SolidSet
+from taichi_tube.sph.particles import FluidParticles
+
+R = 0.0125
+H = 4 * R
+N = 400
+NODES = 16                      # quadrature nodes per axis (small: build time; the map has ~7 nodes per cell)
+WALL_OFFSET = 0.8
+DELTA = WALL_OFFSET * H / 5.0
+BALL_RADIUS = 0.25              # h/R = 0.2
+# a box whose three axes hold different numbers of cells (8, 5, 7 corners), so a swapped axis shows
+BOX_LO, BOX_HI, SPACING = np.array([-0.3, -0.2, -0.25]), np.array([0.35, 0.15, 0.3]), 0.1
+
+# the serendipity space: every monomial x^i y^j z^k whose superlinear degree (the sum of the exponents
+# above 1) is <= 3; 32 of them, matching the 32 nodes
+MONOMIALS = [e for e in itertools.product(range(4), repeat=3) if sum(k for k in e if k > 1) <= 3]
+
+
+def _polynomial(coefficients, exponents, x):
+    """sum_c c x^e and its gradient, x (..., 3)."""
+    x = np.asarray(x, dtype=np.float64)
+    value = np.zeros(x.shape[:-1])
+    grad = np.zeros(x.shape)
+    for c, e in zip(coefficients, exponents):
+        terms = [x[..., d] ** e[d] for d in range(3)]
+        value += c * terms[0] * terms[1] * terms[2]
+        for d in range(3):
+            if e[d]:
+                others = np.prod([terms[k] for k in range(3) if k != d], axis=0)
+                grad[..., d] += c * e[d] * x[..., d] ** (e[d] - 1) * others
+    return value, grad
+
+
+def _solid(**kwargs):
+    scene = config.Scene.model_validate({"name": "t", "simulation": {"particle_radius": R, "end_time": 1.0},
+                                         "fluid": {"particles": [{"position": [9.0, 9.0, 9.0]}]},
+                                         "solids": [kwargs]})
+    return scene.solids[0]
+
+
+def test_element_reproduces_the_serendipity_space_and_no_more():
+    assert len(MONOMIALS) == cl.NUM_NODES == len(cl.NODES)
+    rng = np.random.default_rng(3)
+    xi = rng.uniform(-1.0, 1.0, (200, 3))
+    N, dN = cl.shape_functions(xi)
+    coefficients = rng.normal(size=len(MONOMIALS))
+    nodes, _ = _polynomial(coefficients, MONOMIALS, cl.NODES)
+    exact, exact_grad = _polynomial(coefficients, MONOMIALS, xi)
+    np.testing.assert_allclose(N @ nodes, exact, atol=1e-12)
+    np.testing.assert_allclose(np.einsum("pkd,k->pd", dN, nodes), exact_grad, atol=1e-11)
+    N, _ = cl.shape_functions(cl.NODES)
+    np.testing.assert_allclose(N, np.eye(cl.NUM_NODES), atol=1e-14)       # 1 at its node, 0 at the others
+    # x^2 y^2 (superlinear degree 4) is outside: it is not reproduced
+    square, _ = _polynomial([1.0], [(2, 2, 0)], cl.NODES)
+    assert np.abs(N @ square - _polynomial([1.0], [(2, 2, 0)], xi)[0]).max() > 0.05
+
+
+@ti.data_oriented
+class PolynomialMap(BodyMapBoundary):
+    """A body-frame map whose node values are a polynomial (every node in the band), probed directly."""
+
+    name = "polynomial_test"
+
+    def __init__(self, particles, solids, coefficients, exponents):
+        super().__init__(particles, solids, H)
+        self.terms = tuple((float(c), tuple(int(k) for k in e)) for c, e in zip(coefficients, exponents))
+        self._init_maps(SPACING, delta=10.0, reach=10.0, interpolation="cubic_lagrange", boxes=[(BOX_LO, BOX_HI)])
+
+    @ti.func
+    def _node_value(self, o, x_b):
+        value = 0.0 * x_b[0]
+        for t in ti.static(self.terms):
+            value += t[0] * x_b[0] ** t[1][0] * x_b[1] ** t[1][1] * x_b[2] ** t[1][2]
+        return value, 0.0 * x_b
+
+    @ti.kernel
+    def probe(self, x: ti.types.ndarray(), out: ti.types.ndarray()):
+        for i in range(x.shape[0]):
+            value, grad = self._interpolate(0, ti.Vector([x[i, 0], x[i, 1], x[i, 2]]))
+            out[i, 0] = value
+            for d in ti.static(range(3)):
+                out[i, 1 + d] = grad[d]
+
+
+def test_map_reproduces_a_cubic_through_its_node_layout(rng):
+    """Node positions (corners, edge nodes at 1/3 and 2/3), their rows and the element's weights and
+    gradient in Taichi: a random serendipity polynomial comes back exactly anywhere in the map."""
+    particles = FluidParticles(4, R)
+    solids = SolidSet([_solid(name="ball", shape="sphere", center=[0.0, 0.0, 0.0], radius=0.1)], H)
+    coefficients = rng.normal(size=len(MONOMIALS))
+    grid = PolynomialMap(particles, solids, coefficients, MONOMIALS)
+    assert grid.shapes == [(8, 5, 7)] and grid.band_nodes.to_numpy()[0] == grid.node_begin[1]
+    upper = BOX_LO + SPACING * (np.array(grid.shapes[0]) - 1)
+    x = BOX_LO + rng.uniform(0.0, 1.0, (500, 3)) * (upper - BOX_LO)
+    x[:8] = BOX_LO + SPACING * np.array([[1, 2, 3], [7, 4, 6], [0, 0, 0], [3.5, 1, 2], [2, 1.5, 4], [1, 3, 2.5],
+                                         [6.9999, 3.5, 5.25], [1 / 3, 2 / 3, 1]])   # nodes, edges, the far face
+    out = np.zeros((len(x), 4))
+    grid.probe(x, out)
+    exact, exact_grad = _polynomial(coefficients, MONOMIALS, x)
+    scale = np.abs(exact).max()
+    np.testing.assert_allclose(out[:, 0], exact, atol=1e-11 * scale)
+    np.testing.assert_allclose(out[:, 1:], exact_grad, atol=1e-10 * np.abs(exact_grad).max())
+
+
+def _sphere_truth(d):
+    """Eq. 8 for the ball shrunk by delta, at distance d from its real surface."""
+    return gt.rho_b_sphere(d + DELTA, BALL_RADIUS - DELTA, H)
+
+
+def _slope(f, d, eps=1e-6):
+    return (f(d + eps) - f(d - eps)) / (2.0 * eps)
+
+
+def _ball(x):
+    norm = np.linalg.norm(x, axis=-1)
+    return norm - BALL_RADIUS, x / norm[..., None]
+
+
+def _element_of_truth(lower, spacing, x):
+    """The element's interpolation (numpy twin) of the exact node values at x: (value, gradient)."""
+    q = (x - lower) / spacing
+    base = np.floor(q)
+    nodes = lower + spacing * (base[:, None, :] + 0.5 * (cl.NODES[None] + 1.0))     # (P, 32, 3)
+    values = _sphere_truth(_ball(nodes)[0])
+    N, dN = cl.shape_functions(2.0 * (q - base) - 1.0)
+    return np.einsum("pk,pk->p", N, values), np.einsum("pkd,pk->pd", dN, values) * 2.0 / spacing
+
+
+def test_sphere_cubic_lagrange_map_matches_eq8(rng):
+    particles = FluidParticles(N, R)
+    solids = SolidSet([_solid(name="ball", shape="sphere", center=[0.0, 0.0, 0.0], radius=BALL_RADIUS)], H)
+    boundary = DensityMapsBoundary(particles, solids, H, quadrature_nodes=NODES, wall_offset=WALL_OFFSET,
+                                   interpolation="cubic_lagrange")
+    dx = boundary.spacing
+    lower = boundary.map_lower.to_numpy()[0]
+    # the quadrature's node errors, at the corner nodes of the band (rows 0 .. corners - 1)
+    shape = boundary.shapes[0]
+    corners = lower + dx * np.stack(np.meshgrid(*[np.arange(k) for k in shape], indexing="ij"), -1).reshape(-1, 3)
+    d_nodes, _ = _ball(corners)
+    band = (d_nodes > -boundary.band_inside) & (d_nodes < boundary.reach)
+    node_error = np.abs(boundary.node_rho.to_numpy()[:len(corners)][band] - _sphere_truth(d_nodes[band])).max()
+    assert node_error < 0.012                            # n = 16 (as tests/test_density_maps.py)
+    weights, slopes = cl.shape_functions(rng.uniform(-1.0, 1.0, (20000, 3)))
+    lebesgue = np.abs(weights).sum(axis=1).max()
+    lebesgue_grad = np.linalg.norm(slopes, axis=2).sum(axis=1).max() * 2.0 / dx
+
+    directions = rng.normal(size=(N, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    d = rng.uniform(-0.15, 1.1, N) * H
+    x = (BALL_RADIUS + d)[:, None] * directions
+    particles.from_numpy(x)
+    boundary.update()
+    out = particles.to_numpy(["rho_b", "grad_rho_b"])
+    element, element_grad = _element_of_truth(lower, dx, x)
+    # the map is the element of its own node values: within Lambda e of the element of the exact ones
+    assert np.abs(out["rho_b"] - element).max() < 1.25 * lebesgue * node_error
+    assert np.linalg.norm(out["grad_rho_b"] - element_grad, axis=1).max() < 1.25 * lebesgue_grad * node_error
+    # and so within E + Lambda e of Eq. 8 (measured: see the final report)
+    exact, slope = _sphere_truth(d), _slope(_sphere_truth, d)
+    interp = np.abs(element - exact).max()
+    interp_grad = np.linalg.norm(element_grad - slope[:, None] * directions, axis=1).max()
+    tol_value = 1.25 * (interp + lebesgue * node_error)
+    tol_grad = 1.25 * (interp_grad + lebesgue_grad * node_error)
+    assert np.abs(out["rho_b"] - exact).max() < tol_value
+    assert np.linalg.norm(out["grad_rho_b"] - slope[:, None] * directions, axis=1).max() < tol_grad
+    assert tol_value < 0.1 * exact.max() and tol_grad < 0.2 * np.abs(slope).max()     # a test that can fail
+
+
+def test_map_interpolation_is_a_density_maps_key():
+    base = {"name": "t", "simulation": {"particle_radius": R, "end_time": 1.0},
+            "fluid": {"particles": [{"position": [0.0, 0.0, 0.0]}]}}
+    scene = config.Scene.model_validate(dict(base, boundary={"method": "density_maps",
+                                                             "map_interpolation": "cubic_lagrange"}))
+    assert scene.boundary.map_interpolation == "cubic_lagrange"
+    with pytest.raises(Exception, match="map_interpolation"):
+        config.Scene.model_validate(dict(base, boundary={"method": "tube_maps", "map_interpolation": "cubic_lagrange"}))
+    with pytest.raises(Exception, match="map_interpolation"):
+        config.Scene.model_validate(dict(base, boundary={"method": "density_maps", "map_interpolation": "trilinear"}))
