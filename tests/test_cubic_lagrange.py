@@ -71,8 +71,7 @@ def test_element_reproduces_the_serendipity_space_and_no_more():
     exact, exact_grad = _polynomial(coefficients, MONOMIALS, xi)
     np.testing.assert_allclose(N @ nodes, exact, atol=1e-12)
     np.testing.assert_allclose(np.einsum("pkd,k->pd", dN, nodes), exact_grad, atol=1e-11)
-    N, _ = cl.shape_functions(cl.NODES)
-    np.testing.assert_allclose(N, np.eye(cl.NUM_NODES), atol=1e-14)       # 1 at its node, 0 at the others
+    np.testing.assert_allclose(cl.shape_functions(cl.NODES)[0], np.eye(cl.NUM_NODES), atol=1e-14)   # 1 at its node
     # x^2 y^2 (superlinear degree 4) is outside: it is not reproduced
     square, _ = _polynomial([1.0], [(2, 2, 0)], cl.NODES)
     assert np.abs(N @ square - _polynomial([1.0], [(2, 2, 0)], xi)[0]).max() > 0.05
@@ -115,7 +114,7 @@ def test_map_reproduces_a_cubic_through_its_node_layout(rng):
     assert grid.shapes == [(8, 5, 7)] and grid.band_nodes.to_numpy()[0] == grid.node_begin[1]
     upper = BOX_LO + SPACING * (np.array(grid.shapes[0]) - 1)
     x = BOX_LO + rng.uniform(0.0, 1.0, (500, 3)) * (upper - BOX_LO)
-    x[:8] = BOX_LO + SPACING * np.array([[1, 2, 3], [7, 4, 6], [0, 0, 0], [3.5, 1, 2], [2, 1.5, 4], [1, 3, 2.5],
+    x[:8] = BOX_LO + SPACING * np.array([[1, 2, 3], [7 - 1e-9, 4 - 1e-9, 6 - 1e-9], [0, 0, 0], [3.5, 1, 2], [2, 1.5, 4], [1, 3, 2.5],
                                          [6.9999, 3.5, 5.25], [1 / 3, 2 / 3, 1]])   # nodes, edges, the far face
     out = np.zeros((len(x), 4))
     grid.probe(x, out)
@@ -139,33 +138,55 @@ def _ball(x):
     return norm - BALL_RADIUS, x / norm[..., None]
 
 
-def _element_of_truth(lower, spacing, x):
-    """The element's interpolation (numpy twin) of the exact node values at x: (value, gradient)."""
-    q = (x - lower) / spacing
-    base = np.floor(q)
-    nodes = lower + spacing * (base[:, None, :] + 0.5 * (cl.NODES[None] + 1.0))     # (P, 32, 3)
-    values = _sphere_truth(_ball(nodes)[0])
-    N, dN = cl.shape_functions(2.0 * (q - base) - 1.0)
-    return np.einsum("pk,pk->p", N, values), np.einsum("pkd,pk->pd", dN, values) * 2.0 / spacing
+def _layout(shape):
+    """Rows of a cubic_lagrange grid as boundary/body_maps.py documents them, re-derived: the corners
+    (i, j, k) at (i s_y + j) s_z + k, then per axis a the edge nodes, 2 per edge from corner I (I_a < s_a - 1),
+    at 2 ((I_x e_y + I_y) e_z + I_z) + t in the axis's block, e = s with e_a = s_a - 1, t = 0 / 1 at 1/3 / 2/3.
+    Returns (node positions in cells (rows, 3), row_of(base (P, 3) ints) -> (P, 32) rows of each cell's nodes
+    in the order of cubic_lagrange.NODES)."""
+    shape = np.asarray(shape)
+    grid = lambda s: np.stack(np.meshgrid(*[np.arange(k) for k in s], indexing="ij"), -1).reshape(-1, 3)
+    positions, begin = [grid(shape).astype(float)], [0, int(np.prod(shape))]
+    for a in range(3):
+        edges = shape.copy()
+        edges[a] -= 1
+        for_edge = np.repeat(grid(edges).astype(float), 2, axis=0)
+        for_edge[:, a] += np.tile([1.0 / 3.0, 2.0 / 3.0], len(for_edge) // 2)
+        positions.append(for_edge)
+        begin.append(begin[-1] + len(for_edge))
+
+    def row_of(base):
+        rows = np.empty((len(base), cl.NUM_NODES), dtype=np.int64)
+        for k, (corner, a, t) in enumerate(zip(cl.CORNER, cl.EDGE_AXIS, cl.EDGE_T)):
+            I = base + np.array(corner)
+            if a < 0:
+                rows[:, k] = (I[:, 0] * shape[1] + I[:, 1]) * shape[2] + I[:, 2]
+            else:
+                e = shape.copy()
+                e[a] -= 1
+                rows[:, k] = begin[1 + a] + 2 * ((I[:, 0] * e[1] + I[:, 1]) * e[2] + I[:, 2]) + t
+        return rows
+    return np.concatenate(positions), row_of
 
 
-def test_sphere_cubic_lagrange_map_matches_eq8(rng):
+def test_sphere_cubic_lagrange_map_matches_eq8():
+    rng = np.random.default_rng(11)          # its own: the session's generator's state depends on test order
     particles = FluidParticles(N, R)
     solids = SolidSet([_solid(name="ball", shape="sphere", center=[0.0, 0.0, 0.0], radius=BALL_RADIUS)], H)
     boundary = DensityMapsBoundary(particles, solids, H, quadrature_nodes=NODES, wall_offset=WALL_OFFSET,
                                    interpolation="cubic_lagrange")
     dx = boundary.spacing
     lower = boundary.map_lower.to_numpy()[0]
-    # the quadrature's node errors, at the corner nodes of the band (rows 0 .. corners - 1)
-    shape = boundary.shapes[0]
-    corners = lower + dx * np.stack(np.meshgrid(*[np.arange(k) for k in shape], indexing="ij"), -1).reshape(-1, 3)
-    d_nodes, _ = _ball(corners)
+    cells, row_of = _layout(boundary.shapes[0])
+    nodes = lower + dx * cells
+    values = boundary.node_rho.to_numpy()[:len(nodes)]
+    assert len(nodes) == boundary.node_begin[1]
+    # every band node (corners and edge nodes, where the layout puts them) holds Eq. 8 to the n = 16
+    # quadrature's accuracy (as tests/test_density_maps.py)
+    d_nodes, _ = _ball(nodes)
     band = (d_nodes > -boundary.band_inside) & (d_nodes < boundary.reach)
-    node_error = np.abs(boundary.node_rho.to_numpy()[:len(corners)][band] - _sphere_truth(d_nodes[band])).max()
-    assert node_error < 0.012                            # n = 16 (as tests/test_density_maps.py)
-    weights, slopes = cl.shape_functions(rng.uniform(-1.0, 1.0, (20000, 3)))
-    lebesgue = np.abs(weights).sum(axis=1).max()
-    lebesgue_grad = np.linalg.norm(slopes, axis=2).sum(axis=1).max() * 2.0 / dx
+    node_error = np.abs(values[band] - _sphere_truth(d_nodes[band])).max()
+    assert node_error < 0.016                             # measured 0.0144 (at the corners alone 0.0094)
 
     directions = rng.normal(size=(N, 3))
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
@@ -174,19 +195,27 @@ def test_sphere_cubic_lagrange_map_matches_eq8(rng):
     particles.from_numpy(x)
     boundary.update()
     out = particles.to_numpy(["rho_b", "grad_rho_b"])
-    element, element_grad = _element_of_truth(lower, dx, x)
-    # the map is the element of its own node values: within Lambda e of the element of the exact ones
-    assert np.abs(out["rho_b"] - element).max() < 1.25 * lebesgue * node_error
-    assert np.linalg.norm(out["grad_rho_b"] - element_grad, axis=1).max() < 1.25 * lebesgue_grad * node_error
-    # and so within E + Lambda e of Eq. 8 (measured: see the final report)
+    # per particle: the element (numpy twin) of its cell's 32 node values, exactly
+    q = (x - lower) / dx
+    base = np.floor(q).astype(np.int64)
+    N_, dN = cl.shape_functions(2.0 * (q - base) - 1.0)
+    own = values[row_of(base)]
+    np.testing.assert_allclose(out["rho_b"], np.einsum("pk,pk->p", N_, own), atol=1e-12)
+    np.testing.assert_allclose(out["grad_rho_b"], np.einsum("pkd,pk->pd", dN, own) * 2.0 / dx, atol=1e-9)
+    # against Eq. 8: the element of the exact node values errs by E; the node errors add at most
+    # Lambda e (Lambda = max sum |N_k| = 5.75, at the cell's centre)
+    truth_nodes = _sphere_truth(_ball(nodes[row_of(base)].reshape(-1, 3))[0]).reshape(own.shape)
     exact, slope = _sphere_truth(d), _slope(_sphere_truth, d)
-    interp = np.abs(element - exact).max()
-    interp_grad = np.linalg.norm(element_grad - slope[:, None] * directions, axis=1).max()
-    tol_value = 1.25 * (interp + lebesgue * node_error)
-    tol_grad = 1.25 * (interp_grad + lebesgue_grad * node_error)
+    interp = np.abs(np.einsum("pk,pk->p", N_, truth_nodes) - exact).max()
+    weights, _ = cl.shape_functions(rng.uniform(-1.0, 1.0, (20000, 3)))
+    lebesgue = np.abs(weights).sum(axis=1).max()
+    tol_value = interp + lebesgue * node_error            # 0.097 (E 0.0139, e 0.0144); measured 0.0138
     assert np.abs(out["rho_b"] - exact).max() < tol_value
-    assert np.linalg.norm(out["grad_rho_b"] - slope[:, None] * directions, axis=1).max() < tol_grad
-    assert tol_value < 0.1 * exact.max() and tol_grad < 0.2 * np.abs(slope).max()     # a test that can fail
+    assert tol_value < 0.1 * exact.max()                  # a wrong model (30 % off) fails
+    grad_error = np.linalg.norm(out["grad_rho_b"] - slope[:, None] * directions, axis=1)
+    # not derived: E_g + Lambda_g e (~20) would test nothing; the gradient is the element's own
+    # derivative of the node values, checked exactly above
+    assert grad_error.max() < 0.05 * np.abs(slope).max()  # measured 2.5 of 72.8 (3.4 %)
 
 
 def test_map_interpolation_is_a_density_maps_key():

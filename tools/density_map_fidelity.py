@@ -245,6 +245,7 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--cache", type=pathlib.Path, default=None,
                     help="npz keeping SPlisHSPlasH's values between runs on the same mesh, h, grid and points")
+    ap.add_argument("--out", type=pathlib.Path, default=None, help="also write every value here (npz)")
     args = ap.parse_args(argv)
     if not spm.sps.available():
         sys.exit("pysplishsplash is not installed: pip install pysplishsplash==2.19.0")
@@ -253,6 +254,10 @@ def main(argv=None):
     table = fidelity(args.mesh, args.h_over_r, args.cell, args.directions, args.seed, variants, args.threads,
                      args.cache)
     print(report(table))
+    if args.out is not None:
+        np.savez(args.out, **{k: v for k, v in table.items() if k not in ("ours", "exact") and v is not None},
+                 **({"exact": table["exact"]} if table["exact"] is not None else {}),
+                 **{f"ours: {name}": v for name, v in table["ours"].items()})
 
 
 if __name__ == "__main__":
