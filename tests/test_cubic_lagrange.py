@@ -7,8 +7,16 @@ with the element's numpy twin, itself checked against the polynomials), and the 
 errors e add at most Lambda e (Lambda = max sum |N_k|, the element's Lebesgue constant; for the
 gradient max sum |grad N_k|).
 
-Wrong models these tests were run against (a copy of the tree, patched): see the final report of
-wp/fidelity; each is listed at the test that caught it.
+Wrong models these tests were run against (a copy of the tree, patched), and what failed:
+- the corner weight's constant 19 -> 18 in the numpy twin: the serendipity-space test (the cubic not
+  reproduced); the edge nodes of NODES at +-1/2 instead of +-1/3: the same;
+- the same constant in the Taichi weight: the map's cubic test (values) and the sphere test (the map is
+  not the element of its node values);
+- the edge nodes built at 1/4 and 3/4 of the edge (body_maps._position): the cubic test, and the sphere
+  test's node check (the nodes' values are Eq. 8 elsewhere: 5.9 off);
+- the gradient scaled by 1/dx instead of 2/dx: the cubic test's gradient and the sphere test's gradient;
+- the edge nodes' t swapped in the interpolation's rows: the cubic test and the sphere test;
+- map_interpolation missing from config/schema.py's _METHOD_KEYS: the config test.
 """
 import itertools
 

@@ -4,7 +4,8 @@ Koschier & Bender 2017) on the same mesh, grid spacing and particle positions.
     python tools/density_map_fidelity.py --mesh icosphere:5 --h-over-r 0.2 --cell 0.5
     python tools/density_map_fidelity.py --mesh icosphere:5 --variants experiments cubic_lagrange \
         --cache outputs/fidelity_icosphere5.npz
-    python tools/density_map_fidelity.py --mesh torus --variants experiments cubic_lagrange
+    python tools/density_map_fidelity.py --mesh icosphere:5 --variants matched --cache outputs/fidelity_icosphere5.npz
+    python tools/density_map_fidelity.py --mesh torus --variants default cubic_lagrange matched
 
 The mesh (icosphere:N, the wheel's sphere / torus, or a file) is merged into one closed surface
 (taichi_tube.io.meshes repair: the wheel's OBJs repeat their seam vertices) and written once; both
@@ -23,7 +24,9 @@ unit-sphere integral at the true distance (taichi_tube.reference.ground_truth.rh
 --variants experiments adds variants of ours that each change one cause of difference (VARIANTS):
 SPlisHSPlasH's reading rule, its quadrature rule (order 50: 26 points per axis), the distance field,
 the interpolation spacing; --variants cubic_lagrange: boundary.map_interpolation cubic_lagrange on
-SPlisHSPlasH's own map box and cells (its node layout), then with its quadrature and reading rules.
+SPlisHSPlasH's own map box and cells (its node layout), then with its quadrature and reading rules;
+--variants matched: both with the distance from a grid of h/8 (ours is trilinear: at 0.5 h it biases
+the distance by about dx^2 / 12 Laplacian(Phi) = dx^2 / (6 R) outward, SPlisHSPlasH's cubic SDF far less).
 """
 import argparse
 import pathlib
@@ -63,12 +66,22 @@ VARIANTS = {
     "cubic_lagrange, its layout, n = 26, read as": ("and its reading rule", {
         "interpolation": "cubic_lagrange", "its_layout": True, "nodes": SPLISHSPLASH_GAUSS_POINTS,
         "reading_rule": True}),
+    "ours, SDF grid h/8, read as": ("the distance from a grid of h/8 and its reading rule",
+                                    {"sdf_spacing": 0.125, "reading_rule": True}),
+    "cubic_lagrange, its layout, SDF h/8, n = 26": ("all but its SDF's interpolation matched", {
+        "interpolation": "cubic_lagrange", "its_layout": True, "nodes": SPLISHSPLASH_GAUSS_POINTS,
+        "sdf_spacing": 0.125}),
+    "cubic_lagrange, its layout, SDF h/8, n = 26, read as": ("and its reading rule", {
+        "interpolation": "cubic_lagrange", "its_layout": True, "nodes": SPLISHSPLASH_GAUSS_POINTS,
+        "sdf_spacing": 0.125, "reading_rule": True}),
 }
 GROUPS = {"default": ("ours", "ours, read as SPlisHSPlasH"),
           "experiments": ("ours", "ours, read as SPlisHSPlasH", "ours, n = 26", "ours, SDF grid h/8",
                           "ours, map cell h/4", "ours, exact sphere"),
           "cubic_lagrange": ("cubic_lagrange, its layout", "cubic_lagrange, its layout, n = 26",
-                             "cubic_lagrange, its layout, n = 26, read as")}
+                             "cubic_lagrange, its layout, n = 26, read as"),
+          "matched": ("ours, SDF grid h/8", "ours, SDF grid h/8, read as", "cubic_lagrange, its layout, SDF h/8, n = 26",
+                      "cubic_lagrange, its layout, SDF h/8, n = 26, read as")}
 
 
 def prepared_mesh(spec, folder):
