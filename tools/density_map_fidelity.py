@@ -181,8 +181,9 @@ def fidelity(spec="icosphere:5", h_over_R=0.2, cell=0.5, n_dirs=8, seed=0, varia
         mesh_path, vertices, faces, sphere = prepared_mesh(spec, tmp)
         points, d_true = probe_points(vertices, faces, sphere, h, n_dirs, seed)
         mesh_d = mesh_distance(vertices, faces, points)
-        resolution = spm.resolution_for_cell(mesh_path, h, cell)
         lo, hi = spm.map_domain(mesh_path, h)
+        # cells <= cell h, up to 1e-4 of a cell (so round-off in the mesh's box keeps the cells cubic)
+        resolution = [max(1, int(np.ceil(e / (cell * h) - 1e-4))) for e in hi - lo]
         theirs = _splishsplash(mesh_path, h, resolution, points, threads, cache)
         cells = (hi - lo) / np.asarray(resolution)
         if np.ptp(cells) > 1e-4 * cells.mean():
