@@ -21,6 +21,13 @@ The node grid, its build loop, twists, interpolation and rebuild timing are boun
   element from values alone at the corners and 2 nodes per cell edge (geometry/cubic_lagrange.py), about
   7 band nodes per cell to integrate. Either way the gradient is the interpolant's own. ``boxes``
   (tools): per solid the body-frame box the grid starts at, e.g. SPlisHSPlasH's map domain.
+- Fidelity to SPlisHSPlasH 2.19.0 (method 1; tools/density_map_fidelity.py, icosphere:5 and torus.obj,
+  h = 0.2, cells 0.5 h): with map_interpolation cubic_lagrange on its map box, the mesh distance from a
+  grid of h/8, its 26-point rule and its reading rule, the two agree to 0.0026 (sphere) / 0.0048 (torus)
+  max, 0.0005 mean. By default they differ by up to 0.04 in 0.025 h < d < 0.5 h: our mesh distance is
+  trilinear on a 0.5 h grid (biased outward by about dx^2 / (6 R)), SPlisHSPlasH's a cubic element of
+  the exact distance; our Hermite interpolation adds up to 0.01. SPlisHSPlasH reads 0 where its SDF is
+  <= 0.1 r or >= h (and where the value <= 1e-6); its "order 50" rule is 26 points per axis (< 3e-4 here).
 - wall_offset: as Tube Maps (boundary/tube.py), Eq. 8 is taken for the solid shrunk by
   delta = wall_offset h / factor (gamma(Phi + delta) for smooth shapes; a box's half-extents -+ delta),
   so the methods compare at the same wall.
