@@ -15,10 +15,19 @@ The node grid, its build loop, twists, interpolation and rebuild timing are boun
   (boundary/density_map.py), with Phi the solid's own signed distance in its body frame
   (SolidSet.body_phi: exact for analytic shapes and box tanks, whose edges and corners are thus
   counted once, with no Tube-Maps-style edge correction; a mesh's SDF grid sampled trilinearly).
-- Per particle: tensor cubic Hermite interpolation of values and gradients over the cell's corners
-  (geometry/hermite.py, the scheme of the mesh grid values), the gradient being the interpolant's own.
-  SPlisHSPlasH interpolates its density map with 32-node cubic serendipity elements from values alone
-  (Discregrid), its gradient the element's derivative; both are cubic in each axis.
+- Per particle (``interpolation``, boundary.map_interpolation): ``hermite``, tensor cubic Hermite
+  interpolation of values and gradients over the cell's corners (geometry/hermite.py, the scheme of the
+  mesh grid values); or ``cubic_lagrange``, as SPlisHSPlasH: Discregrid's 32-node cubic serendipity
+  element from values alone at the corners and 2 nodes per cell edge (geometry/cubic_lagrange.py), about
+  7 band nodes per cell to integrate. Either way the gradient is the interpolant's own. ``boxes``
+  (tools): per solid the body-frame box the grid starts at, e.g. SPlisHSPlasH's map domain.
+- Fidelity to SPlisHSPlasH 2.19.0 (method 1; tools/density_map_fidelity.py, icosphere:5 and torus.obj,
+  h = 0.2, cells 0.5 h): with map_interpolation cubic_lagrange on its map box, the mesh distance from a
+  grid of h/8, its 26-point rule and its reading rule, the two agree to 0.0026 (sphere) / 0.0048 (torus)
+  max, 0.0005 mean. By default they differ by up to 0.04 in 0.025 h < d < 0.5 h: our mesh distance is
+  trilinear on a 0.5 h grid (biased outward by about dx^2 / (6 R)), SPlisHSPlasH's a cubic element of
+  the exact distance; our Hermite interpolation adds up to 0.01. SPlisHSPlasH reads 0 where its SDF is
+  <= 0.1 r or >= h (and where the value <= 1e-6); its "order 50" rule is 26 points per axis (< 3e-4 here).
 - wall_offset: as Tube Maps (boundary/tube.py), Eq. 8 is taken for the solid shrunk by
   delta = wall_offset h / factor (gamma(Phi + delta) for smooth shapes; a box's half-extents -+ delta),
   so the methods compare at the same wall.
@@ -43,13 +52,14 @@ class DensityMapsBoundary(BodyMapBoundary):
     name = "density_maps"
 
     def __init__(self, particles, solids, support_radius, quadrature_nodes=50, factor=5.0, wall_offset=0.0,
-                 spacing=None):
+                 spacing=None, interpolation="hermite", boxes=None):
         super().__init__(particles, solids, support_radius)
         h, factor = self.h, float(factor)
         self.quadrature = DensityMapQuadrature(quadrature_nodes, factor)
         delta = h * float(wall_offset) / factor
         self.inside_depth = delta
-        self._init_maps(spacing, delta, reach=h * (1.0 + 1.0 / factor) - delta)
+        self._init_maps(spacing, delta, reach=h * (1.0 + 1.0 / factor) - delta, interpolation=interpolation,
+                        boxes=boxes)
         self.node_rho = self.node_value                       # the map's values are rho_B
 
     @classmethod
@@ -57,7 +67,7 @@ class DensityMapsBoundary(BodyMapBoundary):
         b = boundary_config
         nodes = 50 if b.quadrature_nodes is None else b.quadrature_nodes      # SPlisHSPlasH's
         return cls(particles, solids, support_radius, quadrature_nodes=nodes, factor=b.factor,
-                   wall_offset=b.wall_offset, spacing=b.map_spacing)
+                   wall_offset=b.wall_offset, spacing=b.map_spacing, interpolation=b.map_interpolation)
 
     @ti.func
     def _node_value(self, o, x_b):

@@ -123,6 +123,9 @@ class BoundaryConfig(ConfigModel):
     # rule), and the map's node spacing [m] (None: 0.5 h)
     quadrature_nodes: Optional[int] = Field(None, ge=1)
     map_spacing: Optional[float] = Field(None, gt=0)
+    # density_maps only: its interpolation, cubic Hermite from node values + gradients, or SPlisHSPlasH's
+    # 32-node cubic element from values alone (geometry/cubic_lagrange.py)
+    map_interpolation: Literal["hermite", "cubic_lagrange"] = "hermite"
     volume_scale: float = Field(1.0, gt=0)            # volume_maps only: V_B = scale * integral (SPlisHSPlasH 2.19: 1)
     # akinci only (boundary/akinci.py): the boundary particles' minimum distance [x particle radius] (SPlisHSPlasH's
     # Poisson-disk sampling: 1), and the area ratio of a deforming mesh's triangle since sampling that re-samples it
@@ -153,7 +156,8 @@ class BoundaryConfig(ConfigModel):
 
 _METHOD_KEYS = {"order": ("tube_maps",), "quadrature_nodes": ("density_maps", "volume_maps"),
                 "map_spacing": ("density_maps", "volume_maps"), "volume_scale": ("volume_maps",),
-                "sample_spacing": ("akinci",), "stretch_ratio": ("akinci",)}
+                "sample_spacing": ("akinci",), "stretch_ratio": ("akinci",),
+                "map_interpolation": ("density_maps",)}
 
 
 OutputField = Literal["velocity", "density", "pressure", "rho_b", "grad_rho_b"]
