@@ -119,8 +119,8 @@ class BoundaryConfig(ConfigModel):
     method: Literal["tube_maps", "planar", "density_maps", "volume_maps", "akinci"] = "tube_maps"   # boundary/factory.py METHODS (a test checks)
     order: Literal[0, 1, 2] = 2                       # tube_maps only (planar is order 0)
     # density_maps and volume_maps (boundary/density_maps.py, volume_maps.py): Gauss-Legendre nodes per axis of
-    # the n^3 quadrature at each map node (None: 50 for density maps; 16 for volume maps, SPlisHSPlasH's degree-30
-    # rule), and the map's node spacing [m] (None: 0.5 h)
+    # the n^3 quadrature at each map node (None: 50 for density maps, the paper's 50^3, where SPlisHSPlasH's order-50
+    # rule has 26; 16 for volume maps, SPlisHSPlasH's order-30 rule), and the map's node spacing [m] (None: 0.5 h)
     quadrature_nodes: Optional[int] = Field(None, ge=1)
     map_spacing: Optional[float] = Field(None, gt=0)
     # density_maps only: its interpolation, cubic Hermite from node values + gradients, or SPlisHSPlasH's
