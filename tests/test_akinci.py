@@ -22,6 +22,7 @@ wall): the fluid-at-rest test (particles pushed out of the walls).
 """
 import numpy as np
 import pytest
+import tank_ball
 from scipy.spatial import cKDTree
 
 from taichi_tube import config
@@ -245,33 +246,12 @@ def test_deforming_mesh_particles_follow_vertices_and_resample():
     assert check() == pytest.approx(1.69 * first, rel=0.05)
 
 
-SCENE = """
-simulation:
-  particle_radius: 0.02
-  end_time: 1.0
-  time_step: {initial: 0.002, max: 0.004}
-  precision: f64
-fluid:
-  blocks:
-    - {min: [0.0, 0.0, 0.0], max: [0.4, 0.3, 0.4]}
-solids:
-  - {name: tank, shape: box, center: [0.2, 0.25, 0.2], half_extents: [0.2, 0.25, 0.2], container: true}
-  - {name: ball, shape: sphere, center: [0.2, 0.15, 0.2], radius: 0.08,
-     motion: {type: keyframes, center: [0.2, 0.15, 0.2], keys: [{time: 0.0, rotation_deg: [20.0, 30.0, 40.0]}]}}
-boundary: {method: akinci}
-"""
-THIRD_LAW_STEPS = 4
 REST_STEPS = 60
-ROUND_OFF = 1e-9                 # relative, f64
 
 
 @pytest.fixture(scope="module")
 def scene_sim(tmp_path_factory):
-    from taichi_tube import load_scene
-    from taichi_tube.sim import Simulation
-    path = tmp_path_factory.mktemp("akinci") / "scene.yaml"
-    path.write_text(SCENE)
-    return Simulation(load_scene(path))
+    return tank_ball.simulation(tmp_path_factory.mktemp("akinci"), "{method: akinci}")
 
 
 def test_scene_with_akinci_keeps_the_third_law(scene_sim):
@@ -279,14 +259,8 @@ def test_scene_with_akinci_keeps_the_third_law(scene_sim):
     minus the boundary's on the fluid, to round-off."""
     sim = scene_sim
     assert isinstance(sim.parts.boundary, AkinciBoundary)
-    for step in range(THIRD_LAW_STEPS):
-        sim.step()
-        force, torque = sim.solid_forces()
-        fluid_force, fluid_torque = sim.parts.coupler.fluid_reaction()
-        torque = torque + np.cross(sim.parts.solids.translation.to_numpy()[:2], force)   # about the origin
-        assert np.linalg.norm(force.sum(axis=0) + fluid_force) <= ROUND_OFF * np.linalg.norm(force, axis=1).sum()
-        assert np.linalg.norm(torque.sum(axis=0) + fluid_torque) <= ROUND_OFF * np.linalg.norm(torque, axis=1).sum()
-    assert np.all(np.linalg.norm(force, axis=1) > 0), "a solid without load"
+    loaded = tank_ball.assert_third_law(sim)
+    assert loaded.all(), "a solid without load"
 
 
 def test_fluid_at_rest_in_the_tank_stays_inside(scene_sim):

@@ -12,6 +12,7 @@ line-of-action check and the scene's third law for torques (3e-5 against a round
 """
 import numpy as np
 import pytest
+import tank_ball
 
 from taichi_tube import config
 from taichi_tube.boundary.density_maps import DensityMapsBoundary
@@ -211,43 +212,13 @@ def test_unbounded_solids_are_refused_naming_the_key():
         DensityMapsBoundary(FluidParticles(4, R), SolidSet([floor], H), H, quadrature_nodes=2)
 
 
-SCENE = """
-simulation:
-  particle_radius: 0.02
-  end_time: 1.0
-  time_step: {initial: 0.002, max: 0.004}
-  precision: f64
-fluid:
-  blocks:
-    - {min: [0.0, 0.0, 0.0], max: [0.4, 0.3, 0.4]}
-solids:
-  - {name: tank, shape: box, center: [0.2, 0.25, 0.2], half_extents: [0.2, 0.25, 0.2], container: true}
-  - {name: ball, shape: sphere, center: [0.2, 0.15, 0.2], radius: 0.08,
-     motion: {type: keyframes, center: [0.2, 0.15, 0.2], keys: [{time: 0.0, rotation_deg: [20.0, 30.0, 40.0]}]}}
-boundary: {method: density_maps, quadrature_nodes: 8}
-"""
-THIRD_LAW_STEPS = 4
-ROUND_OFF = 1e-9                 # relative, f64
-
-
 def test_scene_with_density_maps_keeps_the_third_law(tmp_path):
     """boundary.method density_maps selected in a scene: each step the forces and torques on the
     tank and the ball are minus the boundary's on the fluid (each contact acts on the line of action
     through its particle), to round-off."""
-    from taichi_tube import load_scene
-    from taichi_tube.sim import Simulation
-    path = tmp_path / "scene.yaml"
-    path.write_text(SCENE)
-    sim = Simulation(load_scene(path))
+    sim = tank_ball.simulation(tmp_path, "{method: density_maps, quadrature_nodes: 8}")
     assert isinstance(sim.parts.boundary, DensityMapsBoundary) and sim.parts.boundary.quadrature.n == 8
-    for step in range(THIRD_LAW_STEPS):
-        sim.step()
-        force, torque = sim.solid_forces()
-        fluid_force, fluid_torque = sim.parts.coupler.fluid_reaction()
-        torque = torque + np.cross(sim.parts.solids.translation.to_numpy()[:2], force)   # about the origin
-        assert np.all(np.linalg.norm(force, axis=1) > 0), f"step {step}: a solid without load"
-        assert np.linalg.norm(force.sum(axis=0) + fluid_force) <= ROUND_OFF * np.linalg.norm(force, axis=1).sum()
-        assert np.linalg.norm(torque.sum(axis=0) + fluid_torque) <= ROUND_OFF * np.linalg.norm(torque, axis=1).sum()
+    assert tank_ball.assert_third_law(sim).all(), "a solid without load"
     assert sim.parts.boundary.builds == [1, 1]          # rigid solids: the maps are never rebuilt
 
 

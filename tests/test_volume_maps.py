@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 import pytest
+import tank_ball
 from scipy import integrate
 
 from taichi_tube import config
@@ -208,33 +209,12 @@ def test_volume_maps_keys_belong_to_it():
     assert b.quadrature_nodes is None and b.volume_scale == 0.7
 
 
-SCENE = """
-simulation:
-  particle_radius: 0.02
-  end_time: 1.0
-  time_step: {initial: 0.002, max: 0.004}
-  precision: f64
-fluid:
-  blocks:
-    - {min: [0.0, 0.0, 0.0], max: [0.4, 0.3, 0.4]}
-solids:
-  - {name: tank, shape: box, center: [0.2, 0.25, 0.2], half_extents: [0.2, 0.25, 0.2], container: true}
-  - {name: ball, shape: sphere, center: [0.2, 0.15, 0.2], radius: 0.08,
-     motion: {type: keyframes, center: [0.2, 0.15, 0.2], keys: [{time: 0.0, rotation_deg: [20.0, 30.0, 40.0]}]}}
-boundary: {method: volume_maps, quadrature_nodes: 8}
-"""
-THIRD_LAW_STEPS = 4
-ROUND_OFF = 1e-9                 # relative, f64
 REST_STEPS = 100                 # 0.2 s at dt 0.002
 
 
 @pytest.fixture(scope="module")
 def scene_sim(tmp_path_factory):
-    from taichi_tube import load_scene
-    from taichi_tube.sim import Simulation
-    path = tmp_path_factory.mktemp("volume_maps") / "scene.yaml"
-    path.write_text(SCENE)
-    return Simulation(load_scene(path))
+    return tank_ball.simulation(tmp_path_factory.mktemp("volume_maps"), "{method: volume_maps, quadrature_nodes: 8}")
 
 
 def test_scene_with_volume_maps_keeps_the_third_law(scene_sim):
@@ -243,15 +223,7 @@ def test_scene_with_volume_maps_keeps_the_third_law(scene_sim):
     sim = scene_sim
     assert isinstance(sim.parts.boundary, VolumeMapsBoundary) and sim.parts.boundary.n == 8
     assert sim.parts.boundary.scale == 1.0 and sim.parts.boundary.delta == pytest.approx(0.8 * 0.08 / 5)
-    loaded = np.zeros(2, dtype=bool)
-    for step in range(THIRD_LAW_STEPS):
-        sim.step()
-        force, torque = sim.solid_forces()
-        fluid_force, fluid_torque = sim.parts.coupler.fluid_reaction()
-        torque = torque + np.cross(sim.parts.solids.translation.to_numpy()[:2], force)   # about the origin
-        loaded |= np.linalg.norm(force, axis=1) > 0
-        assert np.linalg.norm(force.sum(axis=0) + fluid_force) <= ROUND_OFF * np.linalg.norm(force, axis=1).sum()
-        assert np.linalg.norm(torque.sum(axis=0) + fluid_torque) <= ROUND_OFF * np.linalg.norm(torque, axis=1).sum()
+    loaded = tank_ball.assert_third_law(sim)
     assert loaded.all(), "a solid without load"
     assert sim.parts.boundary.builds == [1, 1]          # rigid solids: the maps are never rebuilt
 

@@ -41,10 +41,7 @@ class DeformingMeshes:
             x, v = model.at(t)
             meshes.set_vertices(m, x, check_volume=False)          # refresh checks it on the device
             meshes.set_vertex_velocities(m, v)
-            R, _ = solids.pose(o)
-            linear, angular = solids.velocity(o)
-            world = v @ R.T + np.cross(angular, x @ R.T) + linear       # R v_b + w x (p - c) + c_dot
-            speed = max(speed, float(np.sqrt(np.max(np.einsum("ij,ij->i", world, world)))))
+            speed = max(speed, self._largest_speed(solids, o, x, v))
             middle = time.perf_counter()
             try:
                 meshes.refresh(m, check=True, timings=self.refresh_parts[k])
@@ -60,6 +57,17 @@ class DeformingMeshes:
             self.refresh_seconds[k] += time.perf_counter() - middle
             self.refreshes[k] += 1
         self.max_surface_speed = speed
+
+    @staticmethod
+    def _largest_speed(solids, o, x, v) -> float:
+        """max |R v_b + w x (p - c) + c_dot| over the vertices (body-frame x, v), taken in the body frame,
+        |v_b + R^T w x x_b + R^T c_dot| (R is a rotation), so no (V, 3) array is rotated."""
+        R, _ = solids.pose(o)
+        linear, angular = (R.T @ np.asarray(u, dtype=np.float64) for u in solids.velocity(o))
+        u = v + linear
+        if np.any(angular):
+            u = u + np.cross(angular, x)
+        return float(np.sqrt(np.max(np.einsum("ij,ij->i", u, u))))
 
     def _check_inside_grid(self, meshes, m, t):
         """The mesh must keep its band inside the grid sized for [0, end_time] (SolidSet); its box as the
