@@ -13,7 +13,8 @@ the support radius h, at any step in between: water going round the edges leaves
 (flags per particle, registered with the particles so the neighbour search's reordering carries them,
 set by a small kernel after each step). Also printed: the particles the push-out ever moved out of the
 plate (BoundaryMethod.leak_counts: they got inside it), the boundary phase and the geometry phase
-(the plate's refresh, with a map method's rebuild) in ms per step, and the wall time of the run.
+(the plate's refresh, with a map method's rebuild) in ms per step, and the step's wall time, all
+over the steps after the first (which compiles the kernels).
 """
 import argparse
 import csv
@@ -73,6 +74,9 @@ def count_leaks(scene):
                 passed[i] = ti.i8(1)
 
     sim.parts.boundary.reset_leak_counts()
+    sim.step()                                  # the first step compiles the kernels: not timed
+    mark(front_x, back_x, *yz_center, *yz_half)
+    sim.timings.clear()
     clock = time.perf_counter()
     steps = 0
     while sim.time < scene.simulation.end_time:

@@ -140,14 +140,16 @@ def drop_path(scene):
     from taichi_tube.sim import Simulation
     sim = Simulation(scene)
     ball = sim.parts.solids.names.index("ball")
-    t, y = [], []
+    sim.step()                                  # the first step compiles the kernels: not timed
+    t, y = [sim.time], [sim.parts.solids.pose(ball)[1][1]]
+    sim.timings.clear()
     clock = time.perf_counter()
     while sim.time < scene.simulation.end_time:
         sim.step()
         t.append(sim.time)
         y.append(sim.parts.solids.pose(ball)[1][1])
     wall = time.perf_counter() - clock
-    steps = len(t)
+    steps = len(t) - 1
     return np.array(t), np.array(y), sim.timings["boundary"] / steps, wall / steps
 
 
