@@ -96,14 +96,21 @@ def slide_stats(scene, settle):
     t, x, h = particle_path(scene)
     d = (x - np.asarray(box.center)) @ n - box.half_extents[1]
     s = (x - np.asarray(box.center)) @ tangent
-    v = np.gradient(s, t)
-    keep = t > settle
-    dr, ts, vs = d[keep] / h, t[keep], v[keep]
+    v = speed_of(s, t)
+    keep = t[1:] > settle
+    dr, ts, vs = d[1:][keep] / h, t[1:][keep], v[keep]
     fit = np.polyfit(ts, vs, 1)
     g = np.linalg.norm(scene.simulation.gravity) * np.sin(np.radians(INCLINE_DEG))
     return {"mean d/h": dr.mean(), "std d/h": dr.std(), "max step d/h": np.max(np.abs(np.diff(dr))),
             "speed jitter": jitter(vs), "speed residual rms": np.sqrt(np.mean((vs - np.polyval(fit, ts)) ** 2)),
             "accel / g sin": fit[0] / g, "steps": len(t)}
+
+
+def speed_of(s, t):
+    """Speed over each step, (s[k] - s[k-1]) / (t[k] - t[k-1]), k >= 1: the velocity the symplectic step
+    moved with, so a steady acceleration gives a straight line exactly (np.gradient's one-sided ends
+    would show as a kink)."""
+    return np.diff(s) / np.diff(t)
 
 
 def jitter(v):
@@ -129,8 +136,9 @@ def roll_stats(scene, settle):
         return {"mean d/h": np.nan, "std d/h": np.nan, "max step d/h": np.nan, "speed jitter": np.nan,
                 "note": f"never rolled 5..40 degrees (max {angle.max():.1f})", "steps": len(t)}
     arc = capsule.radius * np.radians(angle)
-    speed = np.gradient(arc, t)
-    dr, vs = d[keep] / h, speed[keep]
+    speed = speed_of(arc, t)
+    keep = keep[1:]
+    dr, vs = d[1:][keep] / h, speed[keep]
     return {"mean d/h": dr.mean(), "std d/h": dr.std(), "max step d/h": np.max(np.abs(np.diff(dr))),
             "speed jitter": jitter(vs), "steps": len(t)}
 
