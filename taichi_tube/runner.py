@@ -115,9 +115,10 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
             if sim.time >= next_frame - 1e-12:
                 sim._phase("export", exporter.write)
                 next_frame += frame_dt
-            dt = sim.step()
+            sim.step()
             if bar is not None:
-                bar.update(1 if steps is not None else dt)
+                # to the clock, never past the total (summed steps overshoot it by rounding: tqdm warns)
+                bar.update((sim.steps if steps is not None else min(sim.time, end)) - bar.n)
                 elapsed = time.perf_counter() - wall
                 bar.set_postfix_str(f"t={sim.time:.3f}s steps/s={sim.steps / max(elapsed, 1e-9):.1f} "
                                     f"particles={sim.particles.num_active}", refresh=False)

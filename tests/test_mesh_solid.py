@@ -69,9 +69,34 @@ def test_interface_and_reach(spheres):
     assert spheres.grid_values == [True, False] and spheres.has_grid_values
     assert spheres.reach == pytest.approx(1.2 * H) and spheres.refreshes == [1, 1]
     assert all(f"mesh '{n}': 5120 triangles" in line and "built" in line for n, line in zip(spheres.names, spheres.log))
-    other = MeshSet([MeshSpec("ball", *procedural_mesh("icosphere", radius=1.0, subdivisions=1))], H, factor=2.0)
+    ball = procedural_mesh("icosphere", radius=1.0, subdivisions=1)
+    other = MeshSet([MeshSpec("ball", *ball), MeshSpec("cached", *ball, boundary_values="grid")], H, factor=2.0,
+                    evaluate=ORDER2)
     assert other.reach == pytest.approx(1.5 * H)          # rho_B vanishes beyond h (1 + 1/factor)
-    assert other.bands[0] == pytest.approx(1.5 * H + 2 * 0.5 * H)
+    # band = reach + margin + spacing; the margin is a spacing where Hermite cells read grid values
+    assert other.bands == pytest.approx([1.5 * H + 0.5 * H, 1.5 * H + 2 * 0.5 * H])
+
+
+def test_per_particle_band_without_margin_answers_as_with_one(spheres):
+    """The per-particle default band (no margin) gives every point within the reach of rho_B the same
+    closest triangle, distance, curvature and value as a band one spacing wider."""
+    vertices, faces = procedural_mesh("icosphere", radius=1.0, subdivisions=4)
+    narrow, wide = (MeshSet([MeshSpec("ball", vertices, faces, margin=margin, cache=False)], H, evaluate=ORDER2)
+                    for margin in (None, 0.5 * H))
+    assert wide.bands[0] - narrow.bands[0] == pytest.approx(0.5 * H)
+    for meshes in (narrow, wide):
+        meshes.refresh(0)
+    rng = np.random.default_rng(5)
+    d = rng.uniform(-0.3, 1.0, 400) * narrow.reach                 # both sides of the surface, up to the reach
+    points = directions(400, seed=8) * (1.0 + d)[:, None]
+    a, b = probe(narrow, 0, points), probe(wide, 0, points)
+    assert np.all(a["tri"] >= 0)
+    # the same closest point (its triangle may differ where two tie: a point closest to a shared edge)
+    assert np.max(np.abs(a["closest"] - b["closest"])) < 1e-12
+    assert np.mean(a["tri"] == b["tri"]) > 0.9
+    for key in ("phi", "H", "K", "rho"):
+        assert np.max(np.abs(a[key] - b[key])) < 1e-10, key
+    assert narrow.sdf.band_list(0).size < 0.85 * wide.sdf.band_list(0).size     # the point: fewer band nodes
 
 
 def test_smooth_distance_matches_the_true_sphere(spheres):

@@ -66,7 +66,7 @@ ProceduralMeshConfig = Annotated[Union[IcosphereMeshConfig, UVSphereMeshConfig, 
 class MeshGridConfig(ConfigModel):
     """The narrow-band grid a mesh's distance / curvature (and, for boundary_values: grid, the
     Tube Map values) are sampled on; it covers |Phi| < h (1 + 1/factor) + margin.  None: the defaults of
-    solids/mesh_set.py (spacing 0.5 h, margin one spacing), which owns them."""
+    solids/mesh_set.py (spacing 0.5 h; margin one spacing for boundary_values: grid, else 0), which owns them."""
     spacing: Optional[float] = Field(None, gt=0)
     margin: Optional[float] = Field(None, ge=0)
 

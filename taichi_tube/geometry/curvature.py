@@ -308,8 +308,13 @@ class MeshCurvature:
                 q = vertices[j] - p
                 u, v = q.dot(t1), q.dot(t2)
                 row = ti.Vector([u * u, u * v, v * v, u, v])
-                normal_matrix += row.outer_product(row)
+                for a in ti.static(range(N_COEFF)):          # the upper triangle only (symmetric)
+                    for b in ti.static(range(a, N_COEFF)):
+                        normal_matrix[a, b] += row[a] * row[b]
                 rhs += row * q.dot(n)
                 count += 1
                 r2 += q.norm_sqr()
+        for a in ti.static(range(N_COEFF)):
+            for b in ti.static(range(a)):
+                normal_matrix[a, b] = normal_matrix[b, a]
         return normal_matrix, rhs, count, r2

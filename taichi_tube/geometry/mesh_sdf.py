@@ -105,6 +105,7 @@ FEATURE_EDGE = 4
 
 _KEY_EMPTY = (1 << 63) - 1   # no triangle within the band
 _MAX_WALK = 64               # closest_feature: cap on the steps of the local descent
+_CHUNK = 256                 # faces or vertices per partial sum of a reduction
 
 
 @ti.func
@@ -580,21 +581,33 @@ class MeshSDF:
 
     @ti.kernel
     def _measure(self, m: ti.i32):
+        # reduced per chunk of _CHUNK faces or vertices, then one atomic per chunk: atomics of every
+        # thread on the same 8 numbers serialise (3 ms per refresh of a 50k-face mesh on 2 threads)
         for d in ti.static(range(3)):
             self._measures[d] = ti.math.inf
             self._measures[3 + d] = -ti.math.inf
         self._measures[6] = 0.0
         self._measures[7] = 0.0
         o = self.grid_lower[m]
-        for t in range(self.layout.face_offset[m], self.layout.face_offset[m + 1]):
-            a, b, c = self._corners(t)
-            self._measures[6] += (a - o).dot((b - o).cross(c - o)) / 6.0
-        for v in range(self.layout.vertex_offset[m], self.layout.vertex_offset[m + 1]):
-            x = self.layout.vertices[v]
+        f0, f1 = self.layout.face_offset[m], self.layout.face_offset[m + 1]
+        for chunk in range((f1 - f0 + _CHUNK - 1) // _CHUNK):
+            volume = 0.0 * o[0]
+            for t in range(f0 + chunk * _CHUNK, ti.min(f0 + (chunk + 1) * _CHUNK, f1)):
+                a, b, c = self._corners(t)
+                volume += (a - o).dot((b - o).cross(c - o)) / 6.0
+            ti.atomic_add(self._measures[6], volume)
+        v0, v1 = self.layout.vertex_offset[m], self.layout.vertex_offset[m + 1]
+        for chunk in range((v1 - v0 + _CHUNK - 1) // _CHUNK):
+            inf = ti.cast(ti.math.inf, self._real)
+            lo, hi, move = ti.Vector([inf, inf, inf]), -ti.Vector([inf, inf, inf]), ti.cast(0.0, self._real)
+            for v in range(v0 + chunk * _CHUNK, ti.min(v0 + (chunk + 1) * _CHUNK, v1)):
+                x = self.layout.vertices[v]
+                lo, hi = ti.min(lo, x), ti.max(hi, x)
+                move = ti.max(move, (x - self.built_vertices[v]).norm())
             for d in ti.static(range(3)):
-                ti.atomic_min(self._measures[d], x[d])
-                ti.atomic_max(self._measures[3 + d], x[d])
-            ti.atomic_max(self._measures[7], (x - self.built_vertices[v]).norm())
+                ti.atomic_min(self._measures[d], lo[d])
+                ti.atomic_max(self._measures[3 + d], hi[d])
+            ti.atomic_max(self._measures[7], move)
 
     @ti.func
     def _row_plane(self, u, c, origin, spacing):
@@ -711,7 +724,7 @@ class MeshSDF:
         return n
 
     @ti.func
-    def _signed(self, m, x, t):
+    def triangle_distance(self, m, x, t):
         """Exact signed distance from x to triangle t of mesh m (sign from the closest feature's
         pseudo-normal), the unit gradient, the closest point, its barycentrics and its feature of t
         (``FEATURE_FACE``, ``FEATURE_VERTEX + k`` or ``FEATURE_EDGE + k``)."""
@@ -736,7 +749,7 @@ class MeshSDF:
         for i in range(self.band_count[m, side]):
             r = self.band_rows[side, base + i]
             t = first + ti.cast(self._key[r] & mask, ti.i32)
-            phi, normal, p, bary, _ = self._signed(m, self.node_position(m, r), t)
+            phi, normal, p, bary, _ = self.triangle_distance(m, self.node_position(m, r), t)
             self.phi[r], self.normal[r], self.closest[r], self.bary[r] = phi, normal, p, bary
             self.tri[r] = t
             self.state[r] = BAND
@@ -857,7 +870,7 @@ class MeshSDF:
         ``|phi(x)| <= band - spacing * sqrt(3) / 2`` (a corner then lies in the band); with no
         band corner it returns ``tri = -1``, the nearest node's ``phi`` (``+-far``; ``+far``
         outside the grid), a zero normal, ``closest = x``, ``bary = 0``, ``feature = -1``.  ``tri`` is
-        global; ``feature`` is the closest point's face, edge or vertex of it (see :meth:`_signed`).
+        global; ``feature`` is the closest point's face, edge or vertex of it (see :meth:`triangle_distance`).
         """
         base, frac, inside = self.cell(m, x)
         best, best_d2 = -1, ti.math.inf
@@ -886,5 +899,5 @@ class MeshSDF:
                             best, best_d2, improved = t, d2, True
         normal, closest, bary, feature = x * 0.0, x, x * 0.0, -1
         if best >= 0:
-            phi, normal, closest, bary, feature = self._signed(m, x, best)
+            phi, normal, closest, bary, feature = self.triangle_distance(m, x, best)
         return phi, normal, closest, best, bary, feature

@@ -24,7 +24,8 @@ no smooth-distance correction, which would bend a box's faces by its corners' av
 Points beyond the band get the grid's far value (+-(band + spacing)) so a particle that leaked
 deep into the solid is still pushed out.  rho_B vanishes beyond ``reach = h (1 + 1/factor)`` (the
 kernel ball then misses the wall's gamma ramp, which reaches h / factor into the fluid); the band
-covers reach + margin + spacing, so the exact search finds the closest triangle wherever rho_B != 0.
+covers reach + margin + spacing, so the exact search finds the closest triangle wherever rho_B != 0
+(margin: one spacing for grid values, whose Hermite cells reach sqrt(3) spacings beyond, else none).
 
 ``boundary_values: grid`` (the paper's large-scene mode) also caches the Tube Map value and its
 gradient at the grid nodes on each refresh (a narrow one: at the band nodes and those that left the
@@ -59,10 +60,19 @@ CACHE_VERSION = 3
 BOUNDARY_VALUES = ("per_particle", "grid")
 
 
+def default_margin(spec, spacing: float) -> float:
+    """The band's margin beyond the reach of rho_B when the spec gives none.  Grid values (Hermite cells)
+    need one spacing: a point within the reach has cell corners up to reach + sqrt(3) spacing away, and
+    they must be band nodes.  Per-particle values need none: the exact search of a point within the reach
+    starts from a corner of its cell that is in the band when band >= reach + spacing sqrt(3) / 2, and the
+    band is reach + margin + spacing.  A narrower band is a cheaper refresh (fewer nodes per triangle)."""
+    return float(spacing) if spec.boundary_values == "grid" else 0.0
+
+
 @dataclass
 class MeshSpec:
     """One mesh solid: body-frame ``vertices`` (V, 3) and ``faces`` (F, 3) (closed, outward-wound);
-    grid ``spacing`` (None: 0.5 h) and ``margin`` beyond the reach of rho_B (None: one spacing);
+    grid ``spacing`` (None: 0.5 h) and ``margin`` beyond the reach of rho_B (None: :func:`default_margin`);
     ``container``: fluid inside; ``smooth_distance``: distance to the smooth surface the mesh
     approximates; ``boundary_values``: per_particle or grid; ``cache``: keep the static grid on disk;
     ``sharp_angle_deg``: edges whose faces turn by more are sharp (found once, at these vertices);
@@ -127,7 +137,8 @@ class MeshSet:
                              f"needs the Tube Maps function to cache values")
         self.evaluate = evaluate
         self.spacings = [0.5 * h if s.spacing is None else float(s.spacing) for s in self.specs]
-        margins = [sp if s.margin is None else float(s.margin) for s, sp in zip(self.specs, self.spacings)]
+        margins = [default_margin(s, sp) if s.margin is None else float(s.margin)
+                   for s, sp in zip(self.specs, self.spacings)]
         # closest_feature finds the closest triangle within band - spacing sqrt(3)/2 > reach + margin
         self.bands = [self.reach + mg + sp for mg, sp in zip(margins, self.spacings)]
         self._vertices_np = [np.asarray(s.vertices, dtype=np.float64) for s in self.specs]
@@ -345,6 +356,21 @@ class MeshSet:
         bary = 0.0 * x
         if ti.abs(phi) <= self.reach + 2.0 * self.sdf.grid_spacing[m]:
             phi, normal, closest, tri, bary, feature = self.sdf.closest_feature(m, x)
+        return self._surface_of(m, x, phi, normal, closest, tri, bary, feature)
+
+    @ti.func
+    def _query_node(self, m, r):
+        """:meth:`query` at band node r of mesh m, from the triangle the node's closest point lies on (its
+        exact closest, found by the grid build): no search."""
+        x = self.sdf.node_position(m, r)
+        tri = self.sdf.tri[r]
+        phi, normal, closest, bary, feature = self.sdf.triangle_distance(m, x, tri)
+        return self._surface_of(m, x, phi, normal, closest, tri, bary, feature)
+
+    @ti.func
+    def _surface_of(self, m, x, phi, normal, closest, tri, bary, feature):
+        """query's answer from mesh m's closest point of x (tri -1: none within the band): the fluid's side,
+        sharp features, curvature and the smooth-distance correction."""
         H = 0.0 * phi
         K = 0.0 * phi
         sign = self.sign[m]
@@ -431,7 +457,7 @@ class MeshSet:
         phi = self.sign[m] * self.sdf.phi[r]
         normal, H, K = 0.0 * x, 0.0 * phi, 0.0 * phi
         if self.sdf.state[r] == BAND:
-            phi, normal, _, H, K, sharp, _, _ = self.query(m, x)
+            phi, normal, _, H, K, sharp, _, _ = self._query_node(m, r)
             if sharp:
                 H, K = 0.0 * H, 0.0 * K
         value, grad = 0.0 * phi, 0.0 * x
