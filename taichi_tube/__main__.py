@@ -1,5 +1,7 @@
-"""Command line: ``taichi-tube run|validate scene.yaml`` (same as ``python -m taichi_tube``)."""
+"""Command line: ``taichi-tube run|validate scene.yaml``, ``taichi-tube resume OUTPUT_DIR`` (same as
+``python -m taichi_tube``)."""
 import argparse
+import math
 import sys
 
 from taichi_tube.config import ConfigError, load_scene, validate
@@ -19,6 +21,11 @@ def _parser():
     run.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
                      help="override a scene value, e.g. --set boundary.order=1 (repeatable)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    go_on = sub.add_parser("resume", help="continue a stopped run from the newest checkpoint in its output "
+                                          "directory (output.checkpoint_every)")
+    go_on.add_argument("directory", help="the run's output directory")
+    go_on.add_argument("--end-time", type=float, help="simulated seconds to run to (default: the run's own end)")
+    go_on.add_argument("--no-progress", action="store_true", help="no progress bar")
     check = sub.add_parser("validate", help="check a scene without running it")
     check.add_argument("scene")
     check.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE")
@@ -27,6 +34,8 @@ def _parser():
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
+    if args.command == "resume":
+        return _resume(args)
     overrides = list(args.set)
     try:
         if args.command == "validate":
@@ -48,6 +57,24 @@ def main(argv=None) -> int:
         result = run(scene, out_dir=args.out, end_time=args.end_time, steps=args.steps,
                      progress=not args.no_progress)
     except ConfigError as err:              # found while building the solver (e.g. no fluid left)
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except SimulationError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    return 130 if result.status == "interrupted" else 0
+
+
+def _resume(args) -> int:
+    from taichi_tube.checkpoint import CheckpointError
+    from taichi_tube.runner import resume
+    from taichi_tube.sim import SimulationError
+    if args.end_time is not None and not 0 < args.end_time < math.inf:
+        print(f"error: --end-time: must be a finite number > 0 (got {args.end_time})", file=sys.stderr)
+        return 2
+    try:
+        result = resume(args.directory, end_time=args.end_time, progress=not args.no_progress)
+    except (ConfigError, CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except SimulationError as err:

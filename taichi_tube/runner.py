@@ -7,7 +7,8 @@ every frame for a solid that moves or deforms, one for a static solid; a soft so
 mesh with point data ``displacement`` and ``velocity``), ``scene.pvd`` (all series in
 one collection), ``rigid_bodies.csv`` (with dynamic solids: per frame and body, solids/rigid.py
 CSV_COLUMNS), ``manifest.json`` (resolved config, versions, phase timings, what was skipped, the
-run's summary with its leak counts, status, the files written).
+run's summary with its leak counts, status, the files written), with ``output.checkpoint_every``:
+``checkpoint_NNNNN.npz`` (the whole state after frame NNNNN, for :func:`resume`: taichi_tube/checkpoint.py).
 Nothing is written before the scene has validated and the solver is built.
 """
 import time
@@ -17,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from taichi_tube import runtime
+from taichi_tube.checkpoint import CheckpointError, Checkpoints, latest
 from taichi_tube.io.table import CsvTable
 from taichi_tube.io.vtk import RIGID_BODIES_CSV, OutputDirectory, write_manifest
 from taichi_tube.sim import Simulation
@@ -87,20 +89,28 @@ class _Exporter:
             self.solids[o].write_frame(self.sim.time, surface.vertices, surface.faces, surface.point_data)
 
 
-def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print) -> RunResult:
+def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print, resume_from=None) -> RunResult:
     """Run ``scene`` (a validated :class:`taichi_tube.config.Scene`) to its end time (or ``end_time``
-    seconds, or ``steps`` steps). Initialises Taichi with the scene's arch and precision."""
+    seconds, or ``steps`` steps). Initialises Taichi with the scene's arch and precision.
+    ``resume_from``: a :class:`~taichi_tube.checkpoint.Checkpoint` of this scene in ``out_dir`` to continue
+    from (see :func:`resume`)."""
     sim_cfg = scene.simulation
     runtime.init(arch=sim_cfg.arch, precision=sim_cfg.precision)
     t_build = time.perf_counter()
-    sim = Simulation(scene)
+    sim = Simulation(scene, relax=resume_from is None)
     build_seconds = time.perf_counter() - t_build
     end = sim_cfg.end_time if end_time is None else float(end_time)
     out = OutputDirectory(out_dir or scene.output_directory)
-    out.start()
+    if resume_from is None:
+        out.start()
+    else:
+        out.reopen()
     exporter = _Exporter(sim, out)
     frame_dt = 1.0 / scene.output.fps
-    next_frame = 0.0
+    next_frame = 0.0 if resume_from is None else resume_from.restore(sim, exporter)
+    checkpoints = Checkpoints.of(scene.output, out.path)
+    stop = {"end_time": end} if steps is None else {"steps": steps}
+    first_step = sim.steps
     for line in sim.skipped:
         log(f"skipped: {line}")
     warnings = scene.warnings()
@@ -108,6 +118,8 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
         log(f"warning: {line}")
 
     bar = _progress(progress, end if steps is None else steps, steps is not None)
+    if bar is not None and resume_from is not None:
+        bar.update(sim.time if steps is None else sim.steps)
     status = "completed"
     wall = time.perf_counter()
     try:
@@ -115,6 +127,8 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
             if sim.time >= next_frame - 1e-12:
                 sim._phase("export", exporter.write)
                 next_frame += frame_dt
+                if checkpoints is not None and checkpoints.due(exporter.frames - 1):
+                    sim._phase("checkpoint", checkpoints.write, sim, exporter, next_frame, stop)
             dt = sim.step()
             if bar is not None:
                 bar.update(1 if steps is not None else dt)
@@ -134,11 +148,16 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
         wall = time.perf_counter() - wall
         summary = sim.summary()
         summary.update(status=status, frames=exporter.frames, build_s=build_seconds, wall_s=wall,
-                       ms_per_step=1e3 * wall / max(sim.steps, 1), warnings=warnings)
+                       ms_per_step=1e3 * wall / max(sim.steps - first_step, 1), warnings=warnings)
+        if resume_from is not None:
+            summary["resumed_from"] = {"checkpoint": resume_from.path.name, "time": resume_from.time,
+                                       "steps": first_step}
         timings = {name: round(seconds, 6) for name, seconds in sorted(sim.timings.items())}
         outputs = out.listing()
         if exporter.bodies is not None:
             outputs["rigid_bodies"] = RIGID_BODIES_CSV
+        if checkpoints is not None:
+            outputs["checkpoints"] = checkpoints.files()
         write_manifest(out.path, dict(scene.resolved_dict(), summary=summary), timings, sim.skipped,
                        outputs=outputs)
     log(f"{status}: {sim.steps} steps, {exporter.frames} frames, {summary['ms_per_step']:.1f} ms/step, "
@@ -148,6 +167,22 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
         for line in sim.parts.deforming.log_lines():
             log(line)
     return RunResult(out.path, exporter.frames, status, summary, sim)
+
+
+def resume(directory, end_time=None, progress=True, log=print) -> RunResult:
+    """Continue the run whose output directory is ``directory`` from its newest readable checkpoint, to
+    the run's own stop (end time or step count) or to ``end_time``."""
+    ckpt = latest(directory, log=log)
+    stop = ckpt.meta["stop"] if end_time is None else {"end_time": float(end_time)}
+    if "end_time" in stop and ckpt.time >= stop["end_time"] - 1e-12:
+        raise CheckpointError(f"{ckpt.path}: at t = {ckpt.time:.6g} s, already at the end time {stop['end_time']:.6g} "
+                              f"s; give --end-time beyond it")
+    if "steps" in stop and ckpt.meta["steps"] >= stop["steps"]:
+        raise CheckpointError(f"{ckpt.path}: at step {ckpt.meta['steps']}, already at the run's {stop['steps']} "
+                              f"steps; give --end-time to go on")
+    log(f"resuming from {ckpt.path.name}: frame {ckpt.meta['frame']}, t = {ckpt.time:.6g} s, step {ckpt.meta['steps']}")
+    return run(ckpt.scene(), out_dir=directory, end_time=stop.get("end_time"), steps=stop.get("steps"),
+               progress=progress, log=log, resume_from=ckpt)
 
 
 def _progress(enabled, total, by_steps):

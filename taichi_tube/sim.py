@@ -41,9 +41,10 @@ class SimulationError(RuntimeError):
 
 
 class Simulation:
-    """A scene's solver objects and its clock. Taichi must be initialised before construction."""
+    """A scene's solver objects and its clock. Taichi must be initialised before construction.
+    ``relax=False`` skips the scene's settling steps (relax_steps)."""
 
-    def __init__(self, scene):
+    def __init__(self, scene, relax: bool = True):
         self.scene = scene
         self.parts = scene_builder.build(scene)
         self.particles = self.parts.particles
@@ -58,7 +59,8 @@ class Simulation:
         self.max_speed = 0.0
         self.skipped = list(self.parts.skipped)
         self._sort_every = scene.simulation.sort_every
-        self.relax(scene.simulation.relax_steps)
+        if relax:             # False: a checkpoint's state replaces the initial one (taichi_tube/checkpoint.py)
+            self.relax(scene.simulation.relax_steps)
 
     # ------------------------------------------------------------------ one step
     def _phase(self, name, fn, *args):

@@ -169,6 +169,10 @@ class OutputConfig(ConfigModel):
     fields: list[OutputField] = ["velocity", "density", "pressure", "rho_b"]
     write_solids: bool = True
     tets: bool = False                        # soft solids' tet meshes too (series tets_<name>, displacement, velocity)
+    # frames between checkpoints (checkpoint_NNNNN.npz after frame NNNNN, taichi_tube/checkpoint.py: the whole
+    # state, for `taichi-tube resume`); None: none. The newest checkpoint_keep are kept.
+    checkpoint_every: Optional[int] = Field(None, ge=1)
+    checkpoint_keep: int = Field(1, ge=1)
 
     @model_validator(mode="after")
     def _unique(self):

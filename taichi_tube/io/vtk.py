@@ -7,6 +7,7 @@ Files a run writes into its directory ``outputs/<scene>/``::
     scene.pvd                every series in one collection, one part (block) each
     manifest.json            resolved config, timings, what was skipped, package versions, outputs
     rigid_bodies.csv         per frame, every dynamic body's state and fluid load (io/table.py)
+    checkpoint_NNNNN.npz     with output.checkpoint_every: the whole state after frame NNNNN (checkpoint.py)
 
 Every file is written atomically: to a hidden temp file in the same directory, then
 ``os.replace`` (no fsync: this protects against a crashed or interrupted process, not a power
@@ -39,9 +40,10 @@ SCENE_PVD = "scene.pvd"
 RIGID_BODIES_CSV = "rigid_bodies.csv"
 FRAME_DIGITS = 5
 TEMP_SUFFIX = ".tmp"
-# files a run owns: frames, series indices, the manifest, and temp files left by a killed process
-RUN_FILE_PATTERN = re.compile(r"(.+_\d{%d}\.vtu|.+\.pvd|%s|%s|\..+%s)" % (
-    FRAME_DIGITS, re.escape(MANIFEST_NAME), re.escape(RIGID_BODIES_CSV), re.escape(TEMP_SUFFIX)))
+# files a run owns: frames, series indices, the manifest, checkpoints (taichi_tube/checkpoint.py), and temp
+# files left by a killed process
+RUN_FILE_PATTERN = re.compile(r"(.+_\d{%d}\.vtu|.+\.pvd|%s|%s|checkpoint_\d{%d}\.npz|\..+%s)" % (
+    FRAME_DIGITS, re.escape(MANIFEST_NAME), re.escape(RIGID_BODIES_CSV), FRAME_DIGITS, re.escape(TEMP_SUFFIX)))
 _SERIES_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 
 
@@ -132,6 +134,17 @@ class _Series:
             path.unlink(missing_ok=True)
             raise
         return path
+
+    def restore(self, frames: list[tuple[float, str]]) -> None:
+        """Continue this series from a checkpoint whose frames were ``frames`` (time, file name): files of
+        later frames (written after it, before the run stopped) are removed, the .pvd lists ``frames``."""
+        self.frames = list(frames)
+        pattern = re.compile(re.escape(self.series_name) + r"_(\d{%d})\.vtu" % FRAME_DIGITS)
+        for p in self.directory.iterdir():
+            m = pattern.fullmatch(p.name)
+            if m and int(m.group(1)) >= len(self.frames):
+                p.unlink()
+        _atomic_write_text(self.pvd_path, _pvd_text(self.frames))
 
 
 class SeriesWriter(_Series):
@@ -250,6 +263,14 @@ class OutputDirectory:
         self.path.mkdir(parents=True, exist_ok=True)
         for p in stale:
             p.unlink(missing_ok=True)
+        self.started = True
+        return self.path
+
+    def reopen(self) -> Path:
+        """Continue writing into the existing directory of an interrupted run (a resume): nothing is removed
+        here; each series is cut back to its checkpoint's frames by :meth:`_Series.restore`."""
+        if not self.path.is_dir():
+            raise FileNotFoundError(f"{self.path}: not a directory; give the output directory of the run to resume")
         self.started = True
         return self.path
 

@@ -104,6 +104,11 @@ class FluidParticles:
             return ti.Matrix.field(field.n, field.m, field.dtype, shape=self.n_max)
         return ti.field(field.dtype, shape=self.n_max)
 
+    def registered(self) -> dict:
+        """Every registered per-particle field by name (unnamed ones as ``_field<k>``): the particles'
+        whole state between steps (a checkpoint saves them all, taichi_tube/checkpoint.py)."""
+        return dict(self._fields)
+
     @property
     def num_active(self) -> int:
         """The active particle count ``n[None]`` (a host read: not for per-step use on GPU)."""
