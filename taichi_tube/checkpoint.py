@@ -154,7 +154,7 @@ def gather(sim) -> tuple[dict, dict]:
     for name, obj in _holders(sim).items():
         numbers, own = _plain(obj, skip=("timings",))
         meta["plain"][name] = numbers
-        arrays.update({f"{name}/{key}": value for key, value in own.items()})
+        arrays.update({f"plain/{name}/{key}": value for key, value in own.items()})
     meta["skipped"] = list(sim.skipped)
     p = sim.particles
     arrays["particles/n"] = np.array(p.num_active)
@@ -173,6 +173,11 @@ def gather(sim) -> tuple[dict, dict]:
         arrays.update({f"softbody/{name}": value.to_numpy() for name, value in vars(bodies).items()
                        if isinstance(value, ti.Field)})
     return meta, arrays
+
+
+def _own(arrays: dict, holder: str) -> dict:
+    prefix = f"plain/{holder}/"
+    return {key[len(prefix):]: value for key, value in arrays.items() if key.startswith(prefix)}
 
 
 def scatter(sim, meta: dict, arrays: dict) -> None:
@@ -195,9 +200,8 @@ def scatter(sim, meta: dict, arrays: dict) -> None:
         _load_field(solids.torque, arrays["solids/torque"], "solids.torque")
         _load_field(sim.parts.boundary.moves_by_solid, arrays["boundary/moves_by_solid"], "boundary.moves_by_solid")
     for name, obj in holders.items():
-        own = {key.split("/", 1)[1]: value for key, value in arrays.items() if key.split("/", 1)[0] == name}
         if name != "soft":
-            _restore_plain(obj, meta["plain"][name], own, name)
+            _restore_plain(obj, meta["plain"][name], _own(arrays, name), name)
     boundary = sim.parts.boundary
     for o in range(len(getattr(boundary, "samples", []))):
         boundary.replace_samples(o, {key: arrays[f"akinci/{o}/{key}"] for key in ("body", "tri", "bary")})
@@ -207,7 +211,7 @@ def scatter(sim, meta: dict, arrays: dict) -> None:
             if isinstance(value, ti.Field):
                 _load_field(value, arrays[f"softbody/{name}"], f"softbody.{name}")
         soft.update_surfaces()             # the render surfaces where the restored tets are, grids refreshed
-        _restore_plain(soft, meta["plain"]["soft"], {}, "soft")      # its refresh count as saved
+        _restore_plain(soft, meta["plain"]["soft"], _own(arrays, "soft"), "soft")      # its refresh count as saved
     sim.skipped[:] = meta["skipped"]
 
 

@@ -122,8 +122,8 @@ def test_a_checkpoint_holds_the_dynamic_body_and_the_clock(runs):
     assert len(rows) == 3 * EVERY + 1
     # the CSV row of the checkpoint's frame is the saved body state (centre of mass, velocity)
     assert rows[-1][0] == meta["time"]
-    assert np.array_equal(rows[-1][2:5], arrays["rigid/x"][0]) and np.array_equal(rows[-1][9:12], arrays["rigid/v"][0])
-    assert np.any(arrays["rigid/v"][0] != 0.0)
+    assert np.array_equal(rows[-1][2:5], arrays["plain/rigid/x"][0]) and np.array_equal(rows[-1][9:12], arrays["plain/rigid/v"][0])
+    assert np.any(arrays["plain/rigid/v"][0] != 0.0)
     n = int(arrays["particles/n"])
     assert np.any(arrays["particles/stiffness"][:n] != 0.0)      # DFSPH's warm start
     assert json.loads(json.dumps(meta["scene"]))["output"]["checkpoint_every"] == EVERY
