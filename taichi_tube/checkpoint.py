@@ -103,7 +103,7 @@ def _plain(obj, skip=()) -> tuple[dict, dict]:
 
 def _restore_plain(obj, numbers: dict, arrays: dict, where: str) -> None:
     for name, value in numbers.items():
-        current = getattr(obj, name)
+        current = getattr(obj, name, None)
         if isinstance(current, dict):              # keep the dict's type (a defaultdict of counters)
             current.clear()
             current.update(value)
@@ -112,11 +112,12 @@ def _restore_plain(obj, numbers: dict, arrays: dict, where: str) -> None:
         else:
             setattr(obj, name, tuple(value) if isinstance(current, tuple) else value)
     for name, value in arrays.items():
-        current = getattr(obj, name)
-        if current.shape != value.shape:
-            raise CheckpointError(f"{where}.{name}: shape {value.shape} in the checkpoint, {current.shape} in the "
-                                  f"rebuilt scene; the checkpoint belongs to another scene")
-        setattr(obj, name, value.astype(current.dtype))
+        current = getattr(obj, name, None)
+        if not isinstance(current, np.ndarray) or current.shape != value.shape:
+            raise CheckpointError(f"{where}.{name}: shape {value.shape} in the checkpoint, "
+                                  f"{getattr(current, 'shape', None)} in the rebuilt scene; the checkpoint belongs to "
+                                  f"another scene")
+        current[...] = value                       # in place: whoever holds the array sees the state
 
 
 def _json_default(value):
