@@ -157,6 +157,8 @@ def gather(sim) -> tuple[dict, dict]:
         meta["plain"][name] = numbers
         arrays.update({f"plain/{name}/{key}": value for key, value in own.items()})
     meta["skipped"] = list(sim.skipped)
+    meshes = sim.parts.solids.meshes
+    meta["narrow_refreshes"] = list(meshes.narrow_refreshes) if meshes is not None else []
     p = sim.particles
     arrays["particles/n"] = np.array(p.num_active)
     arrays.update({f"particles/{name}": field.to_numpy() for name, field in p.registered().items()})
@@ -214,6 +216,8 @@ def scatter(sim, meta: dict, arrays: dict) -> None:
         soft.update_surfaces()             # the render surfaces where the restored tets are, grids refreshed
         _restore_plain(soft, meta["plain"]["soft"], _own(arrays, "soft"), "soft")      # its refresh count as saved
     sim.skipped[:] = meta["skipped"]
+    if solids.meshes is not None:                 # a summary count (the first refresh after a resume is a full one)
+        solids.meshes.narrow_refreshes[:] = meta["narrow_refreshes"]
 
 
 # ----------------------------------------------------------------------------- the run's output

@@ -129,6 +129,17 @@ def test_a_checkpoint_holds_the_dynamic_body_and_the_clock(runs):
     assert json.loads(json.dumps(meta["scene"]))["output"]["checkpoint_every"] == EVERY
 
 
+def test_resume_refuses_clearly_without_a_checkpoint_or_past_the_end(runs, tmp_path, capsys):
+    from taichi_tube.__main__ import main
+    assert main(["resume", str(tmp_path), "--no-progress"]) == 2
+    assert "no checkpoint_NNNNN.npz here" in capsys.readouterr().err
+    killed = str(runs["tmp"] / "killed")
+    assert main(["resume", killed, "--end-time", "0.01", "--no-progress"]) == 2
+    assert "already at the end time 0.01 s; give --end-time beyond it" in capsys.readouterr().err
+    assert main(["resume", killed, "--end-time", "nan", "--no-progress"]) == 2
+    assert "--end-time: must be a finite number > 0" in capsys.readouterr().err
+
+
 # ----------------------------------------------------------------------------- atomicity (no simulation)
 
 def _fake(directory, frame):
