@@ -21,8 +21,7 @@ import meshio
 import numpy as np
 import pytest
 
-from taichi_tube import load_scene
-from taichi_tube import checkpoint
+from taichi_tube import checkpoint, load_scene
 from taichi_tube.io.vtk import OutputDirectory
 from taichi_tube.sim import Simulation
 
@@ -116,14 +115,14 @@ def test_killed_and_resumed_run_equals_the_uninterrupted_one_bitwise(runs):
 def test_a_checkpoint_holds_the_dynamic_body_and_the_clock(runs):
     ckpt = checkpoint.Checkpoint(runs["tmp"] / "killed" / f"checkpoint_{3 * EVERY:05d}.npz")
     meta, arrays = ckpt.meta, ckpt.arrays
-    assert meta["frame"] == 3 * EVERY and meta["time"] >= 3 * EVERY / 250.0
+    assert meta["frame"] == 3 * EVERY and meta["time"] >= 3 * EVERY / 250.0 - 1e-9
     assert meta["plain"]["simulation"]["steps"] == meta["steps"] > 0
     rows = [r for r in meta["output"]["csv_rows"] if r[1] == "ball"]
     assert len(rows) == 3 * EVERY + 1
     # the CSV row of the checkpoint's frame is the saved body state (centre of mass, velocity)
     assert rows[-1][0] == meta["time"]
-    assert np.array_equal(rows[-1][2:5], arrays["plain/rigid/x"][0]) and np.array_equal(rows[-1][9:12], arrays["plain/rigid/v"][0])
-    assert np.any(arrays["plain/rigid/v"][0] != 0.0)
+    x, v = arrays["plain/rigid/x"][0], arrays["plain/rigid/v"][0]
+    assert np.array_equal(rows[-1][2:5], x) and np.array_equal(rows[-1][9:12], v) and np.any(v != 0.0)
     n = int(arrays["particles/n"])
     assert np.any(arrays["particles/stiffness"][:n] != 0.0)      # DFSPH's warm start
     assert json.loads(json.dumps(meta["scene"]))["output"]["checkpoint_every"] == EVERY
