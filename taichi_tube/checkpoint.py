@@ -30,15 +30,18 @@ Resume (runner.resume): the scene rebuilt from the checkpoint's config (no settl
 loaded (:meth:`Checkpoint.restore`), every series cut back to the checkpoint's frames (frames written
 after it, before the kill, are written again, once each in the .pvd), then the run loop goes on.
 
-Determinism: on one CPU thread (``TI_CPU_MAX_NUM_THREADS=1``) a run is deterministic and a resumed run
-ends bitwise equal to an uninterrupted one, in f64 and f32 alike (tests/test_checkpoint.py). On several
-threads, and on a GPU, float sums done with atomics in parallel loops add in thread-timing order: DFSPH's
-mean density and divergence errors (which decide when a solve stops: a different iteration count when an
-error lands on the tolerance), the fluid's force and torque on each solid (Coupler: rigid and soft bodies
-feel them), the soft bodies' momentum sums (damping), the mesh refresh's volume check. Two uninterrupted
-runs of such a scene already differ at round-off (1e-16 relative in f64) and the flow amplifies it; a
-resumed run differs from an uninterrupted one by as much, no more. Neighbour lists are sorted, so a
-fluid-only scene stays bitwise reproducible unless a solver exit flips.
+Determinism: on one CPU thread (``TI_CPU_MAX_NUM_THREADS=1``) a run is deterministic and a resumed run ends
+bitwise equal to an uninterrupted one (tests/test_checkpoint.py, f64, a dynamic body; checked once by hand
+also in f32, with a soft body (fluid, surface and tet frames), and with a deforming mesh under Akinci's
+re-sampled boundary particles). On several threads, and on a GPU, float sums done with atomics in parallel
+loops add in thread-timing order: DFSPH's mean density and divergence errors (they decide when a solve stops:
+one iteration more or less when an error lands on the tolerance), the fluid's force and torque on each solid
+and its spread to mesh vertices (Coupler: rigid and soft bodies feel them), the soft bodies' momentum sums
+(damping), the mesh refresh's volume check. Such a run is not reproducible bit for bit: two uninterrupted runs
+can differ at round-off (1e-16 relative in f64, 1e-7 in f32) and the flow amplifies it, and a resumed run
+differs from an uninterrupted one by no more than that (measured on the kill test's scene with 2 threads:
+bitwise equal there, which is not guaranteed). Neighbour lists are sorted, so they are reproducible on any
+thread count.
 """
 import json
 import os
