@@ -65,6 +65,8 @@ def validate(path, overrides: list[str] | None = None) -> str:
     b = s.boundary
     lines.append(f"  boundary: {b.method}, order {b.order}, curvature threshold {b.curvature_threshold:g}")
     fields = ", ".join(s.output.fields) or "none"
-    lines.append(f"  output: {s.output_directory} at {s.output.fps:g} fps, fields {fields}")
+    every = s.output.checkpoint_every
+    checkpoints = "" if every is None else f", a checkpoint every {every} frames (newest {s.output.checkpoint_keep} kept)"
+    lines.append(f"  output: {s.output_directory} at {s.output.fps:g} fps, fields {fields}{checkpoints}")
     lines += [f"  warning: {w}" for w in s.warnings()]
     return "\n".join(lines)
