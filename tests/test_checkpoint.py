@@ -182,6 +182,17 @@ def test_a_new_run_removes_old_checkpoints_and_their_temp_files(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes_checkpoint.npz"]
 
 
+@pytest.mark.parametrize("override", ["output.checkpoint_every=0", "output.checkpoint_every=-3",
+                                      "output.checkpoint_keep=0"])
+def test_checkpoint_settings_are_validated(tmp_path, override):
+    from taichi_tube.config import ConfigError
+    path = tmp_path / "drop.yaml"
+    path.write_text(RIGID_SCENE)
+    key, value = override.split("=")
+    with pytest.raises(ConfigError, match=f"{key}: must be >= 1 \\(got {value}\\)"):
+        load_scene(path, [override])
+
+
 # ----------------------------------------------------------------------------- soft bodies (in memory)
 
 SOFT_SCENE = """
