@@ -6,8 +6,9 @@ once killed with SIGKILL half-way through writing its second checkpoint, resumed
 frame, resumed again to the end. Every frame, the .pvd series, the ball's trajectory and the manifest's
 counts of the killed-and-resumed run must equal the uninterrupted run's exactly. The soft-body test
 saves a soft ball's scene in memory, steps on, loads the saved state into the same objects and steps
-again: the two continuations agree to round-off (several threads: the coupling's atomic sums), where a
-state left out would differ by a whole step's motion.
+again (into objects that have moved on, so any state left out shows): the two continuations must agree
+within 1e-9 m and 1e-7 m/s (several threads: the coupling's atomic sums may reorder; measured: bitwise equal),
+where zeroed soft-body velocities differ by 1.5e-3 m and a lost warm start by 7e-3 m after six steps.
 """
 import json
 import os
