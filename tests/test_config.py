@@ -209,6 +209,17 @@ def test_validate_summary(tmp_path):
     assert f"{counts[0]}x{counts[1]}x{counts[2]}" in text
 
 
+@pytest.mark.parametrize("overrides, shown, absent", [
+    ([], "boundary: tube_maps, order 2,", "quadrature"),
+    (["boundary.method=tube_maps", "boundary.order=1"], "boundary: tube_maps, order 1,", "quadrature"),
+    (["boundary.method=density_maps", "boundary.quadrature_nodes=8"], "quadrature nodes 8", "order"),
+    (["boundary.method=akinci"], "boundary: akinci, sample spacing", "order"),
+])
+def test_validate_summary_shows_the_boundary_methods_own_settings(tmp_path, overrides, shown, absent):
+    line = next(l for l in validate(write(tmp_path, DAM_BREAK), overrides).splitlines() if "boundary:" in l)
+    assert shown in line and absent not in line
+
+
 # ----------------------------------------------------------------------------- overrides
 
 def test_overrides(tmp_path):

@@ -16,7 +16,7 @@ Wrong models these tests were run against (a copy of the tree, patched), and wha
   test's node check (the nodes' values are Eq. 8 elsewhere: 5.9 off);
 - the gradient scaled by 1/dx instead of 2/dx: the cubic test's gradient and the sphere test's gradient;
 - the edge nodes' t swapped in the interpolation's rows: the cubic test and the sphere test;
-- map_interpolation missing from config/schema.py's _METHOD_KEYS: the config test.
+- map_interpolation missing from config/schema.py's METHOD_KEYS: the config test.
 """
 import itertools
 

@@ -143,7 +143,7 @@ class BoundaryConfig(ConfigModel):
     @model_validator(mode="after")
     def _keys_of_method(self):
         # a default value passes (a resolved config lists every key: it must load back)
-        wrong = [(key, methods) for key, methods in _METHOD_KEYS.items()
+        wrong = [(key, methods) for key, methods in METHOD_KEYS.items()
                  if self.method not in methods and getattr(self, key) != type(self).model_fields[key].default]
         if wrong:
             raise cross_field_error(*[(key, f"is {' and '.join(f'a {m} setting' for m in methods)}; method "
@@ -154,7 +154,7 @@ class BoundaryConfig(ConfigModel):
         return self
 
 
-_METHOD_KEYS = {"order": ("tube_maps",), "quadrature_nodes": ("density_maps", "volume_maps"),
+METHOD_KEYS = {"order": ("tube_maps",), "quadrature_nodes": ("density_maps", "volume_maps"),
                 "map_spacing": ("density_maps", "volume_maps"), "volume_scale": ("volume_maps",),
                 "sample_spacing": ("akinci",), "stretch_ratio": ("akinci",),
                 "map_interpolation": ("density_maps",)}

@@ -1,5 +1,6 @@
 """The ``validate`` command's human summary of a scene."""
 from taichi_tube.config.loading import load_scene
+from taichi_tube.config.schema import METHOD_KEYS
 
 
 def _vec(v) -> str:
@@ -63,7 +64,9 @@ def validate(path, overrides: list[str] | None = None) -> str:
         lines.append(f"  solid {s_.name!r}: {_describe_shape(s_)}{' (container)' if s_.container else ''}, "
                      f"{_describe_dynamic(s_) if s_.dynamic is not None else _describe_motion(s_.motion, s_.shape)}")
     b = s.boundary
-    lines.append(f"  boundary: {b.method}, order {b.order}, curvature threshold {b.curvature_threshold:g}")
+    own = "".join(f", {key.replace('_', ' ')} {getattr(b, key)}" for key, methods in METHOD_KEYS.items()
+                  if b.method in methods)                  # the method's own settings only
+    lines.append(f"  boundary: {b.method}{own}, curvature threshold {b.curvature_threshold:g}")
     fields = ", ".join(s.output.fields) or "none"
     lines.append(f"  output: {s.output_directory} at {s.output.fps:g} fps, fields {fields}")
     lines += [f"  warning: {w}" for w in s.warnings()]
