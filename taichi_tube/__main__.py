@@ -1,5 +1,6 @@
 """Command line: ``taichi-tube run|validate scene.yaml`` (same as ``python -m taichi_tube``)."""
 import argparse
+import math
 import sys
 
 from taichi_tube.config import ConfigError, load_scene, validate
@@ -34,8 +35,9 @@ def main(argv=None) -> int:
             return 0
         if args.arch:
             overrides.append(f"simulation.arch={args.arch}")
-        if args.end_time is not None and args.end_time <= 0:
-            raise ConfigError(args.scene, [("--end-time", f"must be > 0 (got {args.end_time})")])
+        if args.end_time is not None and not (math.isfinite(args.end_time) and args.end_time > 0):
+            raise ConfigError(args.scene, [("--end-time", f"must be a finite number of seconds > 0 (got "
+                                                          f"{args.end_time}); or give --steps")])
         if args.steps is not None and args.steps <= 0:
             raise ConfigError(args.scene, [("--steps", f"must be > 0 (got {args.steps})")])
         scene = load_scene(args.scene, overrides)

@@ -281,7 +281,7 @@ def edit(text, old, new):
     ("solids:", "boundary: {quadrature_nodes: 8}\nsolids:", "boundary.quadrature_nodes", "density_maps setting"),
     ("solids:", "boundary: {method: density_maps, quadrature_nodes: 0}\nsolids:", "boundary.quadrature_nodes", ">= 1"),
     ("solids:", "output: {fields: [velocity, velocity]}\nsolids:", "output.fields", "more than once"),
-    ("fluid:\n  blocks:", "fluid:\n  density0: 0\n  blocks:", "fluid.density0", "must be > 0"),
+    ("fluid:\n  blocks:", "fluid:\n  density0: 0\n  blocks:", "fluid.density0", "must be >= 0.01"),
     ("end_time: 2.0", "end_time: .nan", "simulation.end_time", "finite"),
 ])
 def test_bad_values_name_the_key_path(tmp_path, old, new, where, fix):

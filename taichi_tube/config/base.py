@@ -2,10 +2,26 @@
 fields, and the value types of the YAML (3-vectors, directions, extents, names, mesh scale and
 segment counts), each rejecting bad input with a message that says what to write instead."""
 import re
-from typing import Annotated
+import reprlib
+import types
+import typing
+from typing import Annotated, Literal, Union
 
-from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
+
+NAME_MAX_LENGTH = 100      # names become file names: '.solid_<name>_00000.vtu.<random>.tmp' stays far below 255
+
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxtuple, _REPR.maxdict, _REPR.maxstring, _REPR.maxother = 3, 6, 6, 4, 50, 50
+
+
+def short_repr(value, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters; bounded work on any value (a YAML alias bomb is a
+    few nodes referenced billions of times: a full repr never ends)."""
+    text = _REPR.repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def cross_field_error(*items: tuple[str, str]) -> PydanticCustomError:
@@ -37,6 +53,9 @@ def _safe_name(v: str) -> str:
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", v):
         raise PydanticCustomError("safe_name", "use only letters, digits, '_', '-' and '.', starting with a "
                                   "letter or digit, since it names output files")
+    if len(v) > NAME_MAX_LENGTH:
+        raise PydanticCustomError("long_name", "is {n} characters long; use at most {limit}, since it names "
+                                  "output files", {"n": len(v), "limit": NAME_MAX_LENGTH})
     return v
 
 
@@ -47,8 +66,46 @@ Name = Annotated[str, AfterValidator(_safe_name)]
 ZERO3 = (0.0, 0.0, 0.0)
 
 
+def _takes_number_not_bool(tp) -> bool:
+    """Whether a field of type hint ``tp`` takes numbers but no booleans (pydantic's lax mode
+    reads true as 1: YAML's true/yes/on would pass as numbers)."""
+    origin = typing.get_origin(tp)
+    if origin is Annotated:
+        return _takes_number_not_bool(typing.get_args(tp)[0])
+    if origin in (Union, types.UnionType):
+        args = typing.get_args(tp)
+        return bool not in args and any(_takes_number_not_bool(a) for a in args)
+    if origin is Literal:
+        values = typing.get_args(tp)
+        return any(type(v) in (int, float) for v in values) and not any(isinstance(v, bool) for v in values)
+    return tp in (int, float)
+
+
+def _holds_bool(tp, value) -> bool:
+    """A boolean where ``tp`` wants a number: the value itself, or an entry of a number tuple or list."""
+    if isinstance(value, bool):
+        return _takes_number_not_bool(tp)
+    while typing.get_origin(tp) is Annotated:
+        tp = typing.get_args(tp)[0]
+    if typing.get_origin(tp) in (tuple, list) and isinstance(value, (list, tuple)):
+        args = [a for a in typing.get_args(tp) if a is not Ellipsis]
+        return bool(args) and any(_holds_bool(args[min(i, len(args) - 1)], v) for i, v in enumerate(value))
+    return False
+
+
 class ConfigModel(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_bool_for_numbers(cls, data):
+        if isinstance(data, dict):
+            bad = [k for k, v in data.items() if k in cls.model_fields and _holds_bool(cls.model_fields[k].annotation, v)]
+            if bad:
+                raise cross_field_error(*[(k, f"expected a number, not a yes/no value (got {short_repr(data[k])}: YAML reads "
+                                              f"true, false, yes, no, on and off as booleans); write the number")
+                                          for k in bad])
+        return data
 
 
 def _scale3(value):

@@ -10,6 +10,7 @@ from typing import Annotated, Literal, Union
 import yaml
 from pydantic import BaseModel, Tag, ValidationError
 
+from taichi_tube.config.base import short_repr
 from taichi_tube.config.key_paths import format_key_path
 from taichi_tube.config.schema import Scene
 
@@ -35,11 +36,6 @@ def yaml_problem(err: yaml.YAMLError, what: str) -> tuple[str, str]:
     context = getattr(err, "context", None)
     text = f"{what}: {problem}" + (f" ({context})" if context else "")
     return (f"line {mark.line + 1}, column {mark.column + 1}" if mark is not None else "", text)
-
-
-def _short(value, limit: int = 60) -> str:
-    text = repr(value)
-    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def _unwrap(tp):
@@ -98,8 +94,16 @@ def _choices(expected: str) -> list[str]:
     return quoted or [c.strip() for c in re.split(r",| or ", expected) if c.strip()]
 
 
+# words users write for a choice that spells differently (difflib would offer 'cpu' for 'gpu')
+_SYNONYMS = {"gpu": "cuda", "nvidia": "cuda", "cuda:0": "cuda", "cpu:0": "cpu", "double": "f64", "float64": "f64",
+             "float": "f32", "float32": "f32", "single": "f32"}
+
+
 def _did_you_mean(word, options) -> str:
-    close = difflib.get_close_matches(str(word), [str(o) for o in options], n=1, cutoff=0.6)
+    synonym = _SYNONYMS.get(word.lower()) if isinstance(word, str) else None
+    if synonym in [str(o) for o in options]:
+        return f"did you mean {synonym!r}? "
+    close = difflib.get_close_matches(word if isinstance(word, str) else short_repr(word), [str(o) for o in options], n=1, cutoff=0.6)
     return f"did you mean {close[0]!r}? " if close else ""
 
 
@@ -113,7 +117,7 @@ _EXPECTED = {"float_parsing": "a number", "float_type": "a number", "int_parsing
 
 
 def _describe(err: dict, valid_keys, tags) -> str:
-    kind, ctx, got = err["type"], err.get("ctx") or {}, _short(err.get("input"))
+    kind, ctx, got = err["type"], err.get("ctx") or {}, short_repr(err.get("input"))
     if kind == "missing":
         return "required key is missing; add it"
     if kind == "extra_forbidden":
@@ -158,6 +162,6 @@ def validation_problems(exc: ValidationError, overridden: dict[str, str] | None 
 
     out = []
     for path, msg in problems:
-        items = [repr(item) for key, item in (overridden or {}).items() if related(path, key)]
+        items = [short_repr(item, 80) for key, item in (overridden or {}).items() if related(path, key)]
         out.append((path, f"{msg} (set by override {', '.join(items)})" if items else msg))
     return out

@@ -1,10 +1,13 @@
 """YAML file + ``key.path=value`` overrides -> validated :class:`Scene`, or a :class:`ConfigError`."""
+import re
 import typing
+import unicodedata
 from pathlib import Path
 
 import yaml
 from pydantic import ValidationError
 
+from taichi_tube.config.base import NAME_MAX_LENGTH
 from taichi_tube.config.errors import ConfigError, validation_problems, yaml_problem
 from taichi_tube.config.key_paths import format_key_path, parse_key_path
 from taichi_tube.config.schema import Scene
@@ -56,13 +59,21 @@ def _apply_override(data: dict, override: str) -> str:
     return format_key_path(parts)
 
 
+def name_from_stem(stem: str) -> str:
+    """A scene name usable in file names from a file's stem: accents dropped ('scène' -> 'scene'), any
+    other character outside letters, digits, '_', '-', '.' replaced by '_' ('my scene' -> 'my_scene')."""
+    ascii_ = unicodedata.normalize("NFKD", stem).encode("ascii", "ignore").decode()
+    name = re.sub(r"[^A-Za-z0-9_.-]+", "_", ascii_).strip("_.-")
+    return name[:NAME_MAX_LENGTH] or "scene"
+
+
 def load_scene(path, overrides: list[str] | None = None) -> Scene:
     """Read, override and validate a YAML scene; raise :class:`ConfigError` on any problem.
 
     ``overrides``: ``key.path=value`` strings applied to the parsed YAML before validation,
     values parsed as YAML (``simulation.end_time=0.5``, ``boundary.order=1``,
     ``solids[0].radius=0.2``, ``simulation.gravity=[0,0,-9.81]``).  Missing mappings on the
-    way are created.  ``name`` defaults to the file's stem.
+    way are created.  ``name`` defaults to the file's stem made safe (:func:`name_from_stem`).
     """
     path = Path(path)
     src = str(path)
@@ -87,7 +98,7 @@ def load_scene(path, overrides: list[str] | None = None) -> Scene:
             overridden[_apply_override(data, item)] = item
         except ValueError as e:
             raise ConfigError(src, [(f"override {item!r}", str(e))]) from None
-    data.setdefault("name", path.stem)
+    data.setdefault("name", name_from_stem(path.stem))
     try:
         # mesh files are relative to the scene's folder (MeshSolidConfig._resolve_file)
         scene = Scene.model_validate(data, context={"scene_dir": path.absolute().parent})

@@ -25,6 +25,10 @@ SUPPORT_RADIUS_FACTOR = 4.0              # DESIGN.md: h = 4 r (cubic spline supp
 INSIDE_CHECK_SAMPLES = 5                 # lattice points per axis tested against a solid's SDF
 
 
+def _vec(v) -> str:
+    return "[" + ", ".join(f"{x:.4g}" for x in v) + "]"
+
+
 class TimeStepConfig(ConfigModel):
     initial: float = Field(1e-3, gt=0)
     min: float = Field(1e-5, gt=0)
@@ -52,7 +56,9 @@ class SolverConfig(ConfigModel):
 
 class ViscosityConfig(ConfigModel):
     method: Literal["xsph", "none"] = "xsph"
-    coefficient: float = Field(0.01, ge=0)
+    # v_i += c sum_j V_j (v_j - v_i) W_ij with sum_j V_j W_ij ~ 1: c = 1 sets v_i to its neighbours' mean,
+    # c > 1 overshoots it (the velocity differences grow each step)
+    coefficient: float = Field(0.01, ge=0, le=1)
 
 
 class _Corners(ConfigModel):
@@ -98,7 +104,9 @@ class FluidParticleConfig(ConfigModel):
 
 
 class FluidConfig(ConfigModel):
-    density0: float = Field(1000.0, gt=0)
+    # kg/m^3 (air 1.2, water 1000, osmium 22590): outside the range the f32 sums m W and the pressure
+    # solve's squares under- or overflow
+    density0: float = Field(1000.0, ge=0.01, le=1e5)
     blocks: list[FluidBlockConfig] = []
     particles: list[FluidParticleConfig] = []   # single particles (e.g. the rolling-particle scene)
 
@@ -294,7 +302,7 @@ class Scene(ConfigModel):
     # -- checks that need several sections or geometry --------------------------
     @model_validator(mode="after")
     def _semantics(self):
-        problems = self._empty_blocks() + self._duplicate_names() + self._outside_domain()
+        problems = self._empty_blocks() + self._overlapping_blocks() + self._duplicate_names() + self._outside_domain()
         if not problems:
             problems = self._fluid_inside_solids()
         if problems:
@@ -312,6 +320,21 @@ class Scene(ConfigModel):
                                 f"{1.5 * d:g} m); enlarge "
                                 f"the block or reduce simulation.particle_radius"))
                     break
+        return out
+
+    def _overlapping_blocks(self) -> list[tuple[str, str]]:
+        """Blocks whose boxes share volume: each fills the shared part with its own lattice, so the
+        fluid starts there at up to twice its rest density (blocks that touch at a face are fine)."""
+        out = []
+        blocks = self.fluid.blocks
+        for i, b in enumerate(blocks):
+            for j in range(i):
+                a = blocks[j]
+                depth = np.minimum(b.max, a.max) - np.maximum(b.min, a.min)
+                if np.all(depth > 0):
+                    out.append((f"fluid.blocks[{i}]", f"overlaps fluid.blocks[{j}] (by {_vec(depth)} m): both fill the "
+                                                      f"shared part, doubling the particles there; make the blocks "
+                                                      f"touch (one's max at the other's min) instead of overlap"))
         return out
 
     def _duplicate_names(self) -> list[tuple[str, str]]:

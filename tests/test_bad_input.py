@@ -1,0 +1,76 @@
+"""Bad input through the command line (issue 11, classes 5-10): a non-zero exit, one short message
+naming the key, file or step and the fix, nothing written, the user's files untouched."""
+import pytest
+
+from taichi_tube.__main__ import main
+
+SCENE = """
+simulation:
+  particle_radius: 0.05
+  end_time: 0.02
+fluid:
+  blocks:
+    - {min: [0.0, 0.0, 0.0], max: [0.4, 0.4, 0.4]}
+solids:
+  - {name: tank, shape: box, center: [0.2, 0.3, 0.2], half_extents: [0.3, 0.4, 0.3], container: true}
+"""
+
+# nine levels of nine references: a repr of the value would print 9^9 items
+ALIAS_BOMB = "\n".join(["b0: &b0 [x, x, x, x, x, x, x, x, x]"]
+                       + [f"b{i}: &b{i} [{', '.join([f'*b{i - 1}'] * 9)}]" for i in range(1, 9)])
+
+
+def _cli(tmp_path, monkeypatch, capsys, argv, scene=SCENE, file_name="scene.yaml"):
+    """Run the CLI in tmp_path on ``scene`` written to ``file_name``; returns (exit code, stdout + stderr)."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / file_name).write_text(scene, encoding="utf-8")
+    code = main([argv[0], file_name, *argv[1:]])
+    out = capsys.readouterr()
+    return code, out.out + out.err
+
+
+# (id, extra CLI arguments after `validate|run scene.yaml`, scene text or None for SCENE, words the message must hold)
+BAD = [
+    ("bool_as_int", ["validate", "--set", "simulation.solver.max_iterations=true"], None,
+     ["simulation.solver.max_iterations", "not a yes/no value"]),
+    ("yes_as_end_time", ["validate"], SCENE.replace("end_time: 0.02", "end_time: yes"),
+     ["simulation.end_time", "not a yes/no value"]),
+    ("bool_in_vector", ["validate", "--set", "simulation.gravity=[0, on, 0]"], None,
+     ["simulation.gravity", "not a yes/no value"]),
+    ("bool_as_literal_int", ["validate", "--set", "boundary.order=true"], None, ["boundary.order", "yes/no"]),
+    ("xsph_above_one", ["validate", "--set", "simulation.viscosity.coefficient=1000"], None,
+     ["simulation.viscosity.coefficient", "<= 1"]),
+    ("coinciding_blocks", ["validate", "--set", "fluid.blocks=[{min: [0, 0, 0], max: [0.4, 0.4, 0.4]}, "
+                                                "{min: [0, 0, 0], max: [0.4, 0.4, 0.4]}]"], None,
+     ["fluid.blocks[1]", "overlaps fluid.blocks[0]", "touch"]),
+    ("overlapping_blocks", ["validate", "--set", "fluid.blocks=[{min: [0, 0, 0], max: [0.3, 0.4, 0.4]}, "
+                                                 "{min: [0.2, 0, 0], max: [0.4, 0.4, 0.4]}]"], None,
+     ["fluid.blocks[1]", "overlaps fluid.blocks[0]"]),
+    ("end_time_nan", ["run", "--end-time", "nan"], None, ["--end-time", "finite"]),
+    ("end_time_inf", ["run", "--end-time", "inf"], None, ["--end-time", "finite"]),
+    ("density_huge", ["validate", "--set", "fluid.density0=1.0e30"], None, ["fluid.density0", "<="]),
+    ("arch_gpu", ["validate", "--set", "simulation.arch=gpu"], None, ["simulation.arch", "did you mean 'cuda'"]),
+    ("long_solid_name", ["validate", "--set", f"solids[0].name={'t' * 300}"], None,
+     ["solids[0].name", "at most 100"]),
+    ("alias_bomb_unknown_key", ["validate"], ALIAS_BOMB + "\n" + SCENE, ["b8", "unknown key"]),
+    ("alias_bomb_as_value", ["validate"], ALIAS_BOMB + "\n" + SCENE.replace("end_time: 0.02", "end_time: *b8"),
+     ["simulation.end_time", "expected a number"]),
+]
+
+
+@pytest.mark.parametrize("argv, scene, words", [row[1:] for row in BAD], ids=[row[0] for row in BAD])
+def test_bad_input_is_one_line_naming_the_key(tmp_path, monkeypatch, capsys, argv, scene, words):
+    code, text = _cli(tmp_path, monkeypatch, capsys, argv, scene or SCENE)
+    assert code != 0
+    assert "Traceback" not in text
+    for word in words:
+        assert word in text, (word, text)
+    assert max(len(line) for line in text.splitlines()) < 400      # short: no value dumped whole
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["scene.yaml"]   # nothing written
+
+
+@pytest.mark.parametrize("file_name, name", [("my scene.yaml", "my_scene"), ("scène_eau.yaml", "scene_eau")])
+def test_scene_file_name_gives_a_safe_scene_name(tmp_path, monkeypatch, capsys, file_name, name):
+    code, text = _cli(tmp_path, monkeypatch, capsys, ["validate"], file_name=file_name)
+    assert code == 0, text
+    assert f"{file_name}: scene {name!r} is valid" in text
