@@ -74,3 +74,35 @@ def test_scene_file_name_gives_a_safe_scene_name(tmp_path, monkeypatch, capsys, 
     code, text = _cli(tmp_path, monkeypatch, capsys, ["validate"], file_name=file_name)
     assert code == 0, text
     assert f"{file_name}: scene {name!r} is valid" in text
+
+
+def _write_nan_box(path):
+    """A unit cube as OBJ text with one NaN coordinate."""
+    corners = [(x, y, z) for x in (0, 1) for y in (0, 1) for z in (0, 1)]
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    lines = [f"v {x} {y} {z}" for x, y, z in corners] + [f"f {a + 1} {b + 1} {c + 1}\nf {a + 1} {c + 1} {d + 1}"
+                                                        for a, b, c, d in quads]
+    path.write_text("\n".join(lines).replace("v 0 0 0", "v nan 0 0", 1) + "\n")
+
+
+MESH_FILES = {
+    "garbage.stl": lambda p: p.write_bytes(b"\x00\xff not a mesh \x13" * 50),
+    "nan.obj": _write_nan_box,
+    "folder.obj": lambda p: p.mkdir(),
+}
+BAD_MESHES = [("garbage.stl", ["solids[0].file", "not a valid STL file"]),
+              ("nan.obj", ["solids[0].file", "NaN or infinite"]),
+              ("folder.obj", ["solids[0].file", "is a folder"])]
+
+
+@pytest.mark.parametrize("file_name, words", BAD_MESHES, ids=[row[0] for row in BAD_MESHES])
+def test_bad_mesh_file_says_what_is_wrong(tmp_path, monkeypatch, capsys, file_name, words):
+    MESH_FILES[file_name](tmp_path / file_name)
+    scene = SCENE.replace("solids:\n", f"solids:\n  - {{name: m, shape: mesh, file: {file_name}, "
+                                       f"translation: [3, 3, 3]}}\n")
+    code, text = _cli(tmp_path, monkeypatch, capsys, ["validate"], scene)
+    assert code != 0
+    assert "Traceback" not in text and "watertight" not in text and "not found" not in text
+    for word in words:
+        assert word in text, (word, text)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["scene.yaml", file_name])

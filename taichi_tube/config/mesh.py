@@ -117,6 +117,8 @@ class MeshSolidConfig(SolidConfigBase):
             return v
         base = (info.context or {}).get("scene_dir")
         path = (Path(base) / v.expanduser() if base is not None else v.expanduser()).resolve()
+        if path.is_dir():
+            raise cross_field_error(("", f"{path} is a folder, not a mesh file; give the path of the mesh file itself"))
         if not path.is_file():
             raise cross_field_error(("", f"mesh file not found: {path} (relative paths are resolved against the "
                                          f"scene file's folder); check the path"))

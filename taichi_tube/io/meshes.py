@@ -48,18 +48,30 @@ def load_mesh(path, scale=1.0, rotation_deg=None, translation=None, repair: bool
     empty or invalid file.
     """
     path = Path(path)
+    if path.is_dir():
+        raise MeshError(f"{path}: is a folder, not a mesh file; give the path of the mesh file itself")
     if not path.is_file():
         raise MeshError(f"{path}: mesh file not found (cwd: {Path.cwd()}); check the path")
     if path.suffix.lower() not in MESH_SUFFIXES:
         raise MeshError(f"{path}: unsupported mesh format {path.suffix!r}; convert it to one of "
                         f"{', '.join(MESH_SUFFIXES)}")
+    fmt = path.suffix[1:].upper()
     try:
-        mesh = trimesh.load(str(path), force="mesh", process=True)
+        mesh = trimesh.load(str(path), force="mesh", process=False)
+    except ImportError:
+        # trimesh reads what is neither its binary layout nor UTF-8 text through an optional encoding guesser
+        raise MeshError(f"{path}: cannot read the mesh: it is not a valid {fmt} file (neither the binary layout "
+                        f"nor text); export the mesh as {fmt} again") from None
     except Exception as e:                      # trimesh raises many kinds on a corrupt file
         raise MeshError(f"{path}: cannot read the mesh ({type(e).__name__}: {e}); check that it is a "
-                        f"valid {path.suffix[1:].upper()} file") from None
+                        f"valid {fmt} file") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise MeshError(f"{path}: the file holds no triangles; export the surface as a triangle mesh")
+    bad = ~np.all(np.isfinite(mesh.vertices), axis=1)   # before processing, which drops them with their faces
+    if np.any(bad):
+        raise MeshError(f"{path}: {np.count_nonzero(bad)} vertices have NaN or infinite coordinates (vertices "
+                        f"{_listed(np.flatnonzero(bad))}); fix them in a mesh editor")
+    mesh.process()
     mesh.remove_unreferenced_vertices()
     vertices, faces = np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int32)
     if repair:
