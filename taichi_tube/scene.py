@@ -11,6 +11,7 @@ from taichi_tube.boundary import tube
 from taichi_tube.boundary.base import BoundaryMethod
 from taichi_tube.boundary.factory import make_boundary
 from taichi_tube.config import PARTICLE_VOLUME_FACTOR, ConfigError
+from taichi_tube.config.resources import MAX_NEIGHBORS
 from taichi_tube.config.soft import MESH_SHAPES
 from taichi_tube.sph.dfsph import DFSPH
 from taichi_tube.sph.neighbors import NeighborGrid
@@ -23,7 +24,6 @@ from taichi_tube.solids.rigid import RigidBodies
 from taichi_tube.solids.soft_solids import SoftSolids
 from taichi_tube.solids.solid_set import SolidSet
 
-MAX_NEIGHBORS = 96
 # Dynamic bodies test contact at surface points one particle diameter apart and rest this many
 # particle radii deep in what they touch (solids/contact.py: slop).
 CONTACT_SLOP = 0.05

@@ -52,6 +52,15 @@ BAD = [
     ("arch_gpu", ["validate", "--set", "simulation.arch=gpu"], None, ["simulation.arch", "did you mean 'cuda'"]),
     ("long_solid_name", ["validate", "--set", f"solids[0].name={'t' * 300}"], None,
      ["solids[0].name", "at most 100"]),
+    # resources (estimates from the counts alone: each is beyond any machine or the i32 indices)
+    ("domain_200_m", ["validate", "--set", "simulation.domain={min: [-100, -100, -100], max: [100, 100, 100]}"],
+     None, ["simulation.domain", "1e+09 neighbour cells", "more than 134,217,728"]),
+    ("eight_billion_particles", ["run", "--set", "simulation.particle_radius=1.0e-4"], None,
+     ["simulation.particle_radius", "about 7.99e+09 particles", "raise the radius"]),
+    ("mesh_grid_spacing_1e-5", ["validate", "--set", "solids=[{name: ball, shape: mesh, grid: {spacing: 1.0e-5}, "
+                                                     "procedural: {kind: icosphere, radius: 0.5}, "
+                                                     "translation: [3, 3, 3]}]"], None,
+     ["solids[0].grid.spacing", "nodes", "give a larger spacing"]),
     ("alias_bomb_unknown_key", ["validate"], ALIAS_BOMB + "\n" + SCENE, ["b8", "unknown key"]),
     ("alias_bomb_as_value", ["validate"], ALIAS_BOMB + "\n" + SCENE.replace("end_time: 0.02", "end_time: *b8"),
      ["simulation.end_time", "expected a number"]),
@@ -106,3 +115,10 @@ def test_bad_mesh_file_says_what_is_wrong(tmp_path, monkeypatch, capsys, file_na
     for word in words:
         assert word in text, (word, text)
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["scene.yaml", file_name])
+
+
+def test_validate_reports_the_resource_estimate(tmp_path, monkeypatch, capsys):
+    code, text = _cli(tmp_path, monkeypatch, capsys, ["validate"])
+    assert code == 0, text
+    # 0.4 m blocks at 2r = 0.1 m: 3 particles per axis; domain [-0.5, 0.9] x [-0.5, 1.1] x [-0.5, 0.9] / h = 0.2 m
+    assert f"resources: ~27 particles, {7 * 8 * 7} neighbour cells" in text

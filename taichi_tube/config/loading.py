@@ -10,6 +10,7 @@ from pydantic import ValidationError
 from taichi_tube.config.base import NAME_MAX_LENGTH
 from taichi_tube.config.errors import ConfigError, validation_problems, yaml_problem
 from taichi_tube.config.key_paths import format_key_path, parse_key_path
+from taichi_tube.config.resources import resource_problems
 from taichi_tube.config.schema import Scene
 
 
@@ -105,4 +106,7 @@ def load_scene(path, overrides: list[str] | None = None) -> Scene:
     except ValidationError as e:
         raise ConfigError(src, validation_problems(e, overridden)) from None
     scene._source = src
+    problems = resource_problems(scene)       # before anything is allocated (config/resources.py)
+    if problems:
+        raise ConfigError(src, problems)
     return scene

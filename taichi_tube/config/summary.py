@@ -1,5 +1,6 @@
 """The ``validate`` command's human summary of a scene."""
 from taichi_tube.config.loading import load_scene
+from taichi_tube.config.resources import estimate, summary_line
 
 
 def _vec(v) -> str:
@@ -66,5 +67,6 @@ def validate(path, overrides: list[str] | None = None) -> str:
     lines.append(f"  boundary: {b.method}, order {b.order}, curvature threshold {b.curvature_threshold:g}")
     fields = ", ".join(s.output.fields) or "none"
     lines.append(f"  output: {s.output_directory} at {s.output.fps:g} fps, fields {fields}")
+    lines.append(summary_line(estimate(s)))
     lines += [f"  warning: {w}" for w in s.warnings()]
     return "\n".join(lines)

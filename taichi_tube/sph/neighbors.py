@@ -33,11 +33,10 @@ import numpy as np
 import taichi as ti
 
 from taichi_tube import runtime
+from taichi_tube.config.resources import MAX_GRID_CELLS
 
 #: Cells per block of the blocked prefix sum (serial work: block size + number of blocks).
 _SCAN_BLOCK = 256
-#: Refuse grids with more cells than this (8 bytes per cell): the domain is too large for h.
-_MAX_CELLS = 1 << 27
 
 
 @ti.data_oriented
@@ -80,10 +79,10 @@ class NeighborGrid:
         self.domain_max = tuple(hi.tolist())
         self.res = tuple(max(1, math.ceil((b - a) / self.h)) for a, b in zip(lo, hi))
         self.num_cells = self.res[0] * self.res[1] * self.res[2]
-        if self.num_cells > _MAX_CELLS:
+        if self.num_cells > MAX_GRID_CELLS:
             raise ValueError(f"domain_min/domain_max: the domain {lo.tolist()}..{hi.tolist()} holds "
                              f"{self.res} = {self.num_cells} cells of size support_radius={self.h}, more "
-                             f"than {_MAX_CELLS}; shrink the domain to the region the fluid can reach")
+                             f"than {MAX_GRID_CELLS}; shrink the domain to the region the fluid can reach")
         self.n_max = int(n_max)
         self.max_neighbors = int(max_neighbors)
         self._num_blocks = -(-self.num_cells // _SCAN_BLOCK)
