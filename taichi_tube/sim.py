@@ -30,6 +30,8 @@ import time
 from collections import defaultdict
 
 from taichi_tube import scene as scene_builder
+from taichi_tube.config.resources import REST_NEIGHBORS
+from taichi_tube.sph.neighbors import NeighborOverflow
 from taichi_tube.sph.integrate import Integrator
 
 
@@ -69,10 +71,23 @@ class Simulation:
 
     def _neighbors(self):
         p, grid = self.particles, self.parts.grid
-        grid.build(p.x, p.n)
-        if self._sort_every and self.steps % self._sort_every == 0:
-            p.reorder(grid.sort_order())
+        try:
             grid.build(p.x, p.n)
+            if self._sort_every and self.steps % self._sort_every == 0:
+                p.reorder(grid.sort_order())
+                grid.build(p.x, p.n)
+        except NeighborOverflow as err:
+            raise SimulationError(self._crushed(err)) from None
+
+    def _crushed(self, err) -> str:
+        """Where and how far the fluid is compressed, when a neighbour list overflows."""
+        x = self.parts.grid.crowded(self.particles.x, self.particles.num_active)
+        lo, hi = x.min(axis=0), x.max(axis=0)
+        at = lambda v: "(" + ", ".join(f"{c:.4g}" for c in v) + ")"
+        return (f"step {self.steps + 1} (t = {self.time:.6g} s): the fluid is crushed: {len(x)} particles in "
+                f"{at(lo)} .. {at(hi)} have up to {err.needed} neighbours within h, {err.needed / REST_NEIGHBORS:.1f} "
+                f"times the {REST_NEIGHBORS:.0f} of fluid at rest (the lists hold {err.capacity}); start the fluid "
+                f"off the walls and other fluid, or lower simulation.time_step.max or cfl")
 
     def _forces(self, dt):
         self.integrator.add_gravity(dt)

@@ -1,5 +1,6 @@
 """Bad input through the command line (issue 11, classes 5-10): a non-zero exit, one short message
 naming the key, file or step and the fix, nothing written, the user's files untouched."""
+import numpy as np
 import pytest
 
 from taichi_tube.__main__ import main
@@ -122,3 +123,16 @@ def test_validate_reports_the_resource_estimate(tmp_path, monkeypatch, capsys):
     assert code == 0, text
     # 0.4 m blocks at 2r = 0.1 m: 3 particles per axis; domain [-0.5, 0.9] x [-0.5, 1.1] x [-0.5, 0.9] / h = 0.2 m
     assert f"resources: ~27 particles, {7 * 8 * 7} neighbour cells" in text
+
+
+def test_crushed_fluid_stops_naming_the_step_and_region(tmp_path, monkeypatch, capsys):
+    """120 particles within 1 cm (h = 0.2 m): each has 119 neighbours, more than the lists' 96."""
+    rng = np.random.default_rng(3)
+    cluster = 2.0 + rng.uniform(-0.005, 0.005, size=(120, 3))
+    singles = ", ".join(f"{{position: [{x:.6f}, {y:.6f}, {z:.6f}]}}" for x, y, z in cluster)
+    scene = SCENE.split("solids:")[0] + f"  particles: [{singles}]\n"
+    code, text = _cli(tmp_path, monkeypatch, capsys, ["run", "--steps", "2", "--no-progress", "--out", "out"], scene)
+    assert code == 1
+    assert "Traceback" not in text
+    assert "step 1 (t = 0 s): the fluid is crushed: 120 particles in (1.99" in text, text
+    assert "up to 119 neighbours within h" in text and "3.7 times the 33 of fluid at rest" in text, text

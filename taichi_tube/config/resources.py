@@ -10,8 +10,9 @@ import os
 
 import numpy as np
 
-#: Neighbour-list capacity per particle (sph/neighbors.py); fluid at rest has about 32 neighbours
-#: (lattice points of spacing 2r within h = 4r), so 96 is three times rest density.
+#: Neighbours of a particle in fluid at rest density: 4/3 pi h^3 / (2r)^3 - 1 with h = 4r.
+REST_NEIGHBORS = 4.0 / 3.0 * math.pi * 2.0 ** 3 - 1.0
+#: Neighbour-list capacity per particle (sph/neighbors.py): three times the rest count.
 MAX_NEIGHBORS = 96
 #: Refuse neighbour grids with more cells than this (8 bytes per cell): the domain is too large for h.
 MAX_GRID_CELLS = 1 << 27

@@ -20,7 +20,7 @@
 Lists are stored as fixed rows, ``neighbors[i, 0:num_neighbors[i]]``, contiguous per
 particle (i32; each row has one spare column, the write slot of the branchless append).
 A particle with more than ``max_neighbors`` neighbours makes :meth:`build` raise a
-ValueError naming the count needed. Positions must be finite (NaN is binned safely but
+:class:`NeighborOverflow` (a ValueError) naming the count needed; :meth:`NeighborGrid.crowded` says where. Positions must be finite (NaN is binned safely but
 gets no neighbours).
 
 Solvers sum over neighbours with :meth:`NeighborGrid.for_all_neighbors` and a small task
@@ -37,6 +37,14 @@ from taichi_tube.config.resources import MAX_GRID_CELLS
 
 #: Cells per block of the blocked prefix sum (serial work: block size + number of blocks).
 _SCAN_BLOCK = 256
+
+
+class NeighborOverflow(ValueError):
+    """Some particle has more neighbours than the lists hold: ``needed`` of ``capacity``."""
+
+    def __init__(self, needed: int, capacity: int, message: str):
+        super().__init__(message)
+        self.needed, self.capacity = needed, capacity
 
 
 @ti.data_oriented
@@ -118,11 +126,17 @@ class NeighborGrid:
         self._build(x, n)
         needed = int(self._overflow[None])
         if needed:
-            raise ValueError(f"NeighborGrid.build: a particle has {needed} neighbours within the support "
+            raise NeighborOverflow(needed, self.max_neighbors, f"NeighborGrid.build: a particle has {needed} neighbours within the support "
                              f"radius h={self.h}, more than max_neighbors={self.max_neighbors}; construct "
                              f"NeighborGrid with max_neighbors >= {needed} (some headroom helps), or, if the "
                              f"fluid is not meant to be that compressed, look for a blow-up (too large a "
                              f"time step, particles collapsing onto each other)")
+
+    def crowded(self, x, n: int):
+        """Positions (k, 3) of the particles whose neighbour list is full (after a
+        :class:`NeighborOverflow`: the compressed ones), from the first ``n`` of ``x``."""
+        full = self.num_neighbors.to_numpy()[:n] >= self.max_neighbors
+        return x.to_numpy()[:n][full]
 
     def sort_order(self):
         """The permutation sorting particles by cell: ``perm[k]`` is the old index of the
