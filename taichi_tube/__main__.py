@@ -20,6 +20,9 @@ def _parser():
     run.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
                      help="override a scene value, e.g. --set boundary.order=1 (repeatable)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument("--overwrite", action="store_true",
+                     help="replace files in the output folder named like this run's outputs that no previous run "
+                          "of ours wrote (a previous run's own files are always replaced)")
     check = sub.add_parser("validate", help="check a scene without running it")
     check.add_argument("scene")
     check.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE")
@@ -48,7 +51,7 @@ def main(argv=None) -> int:
     from taichi_tube.sim import SimulationError
     try:
         result = run(scene, out_dir=args.out, end_time=args.end_time, steps=args.steps,
-                     progress=not args.no_progress)
+                     progress=not args.no_progress, overwrite=args.overwrite)
     except ConfigError as err:              # found while building the solver (e.g. no fluid left)
         print(f"error: {err}", file=sys.stderr)
         return 2

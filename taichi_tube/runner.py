@@ -8,7 +8,9 @@ mesh with point data ``displacement`` and ``velocity``), ``scene.pvd`` (all seri
 one collection), ``rigid_bodies.csv`` (with dynamic solids: per frame and body, solids/rigid.py
 CSV_COLUMNS), ``manifest.json`` (resolved config, versions, phase timings, what was skipped, the
 run's summary with its leak counts, status, the files written).
-Nothing is written before the scene has validated and the solver is built.
+Nothing is written before the scene has validated and the solver is built; the output folder is
+checked before building (io/vtk.py OutputDirectory: a previous run's files, listed in its manifest, are
+replaced; other files named like this run's only with ``overwrite``).
 """
 import time
 from dataclasses import dataclass
@@ -18,7 +20,8 @@ import numpy as np
 
 from taichi_tube import runtime
 from taichi_tube.io.table import CsvTable
-from taichi_tube.io.vtk import RIGID_BODIES_CSV, OutputDirectory, write_manifest
+from taichi_tube.config import ConfigError
+from taichi_tube.io.vtk import RIGID_BODIES_CSV, OutputDirectory, OutputDirectoryError, write_manifest
 from taichi_tube.sim import Simulation
 from taichi_tube.solids.rigid import CSV_COLUMNS
 
@@ -87,17 +90,36 @@ class _Exporter:
             self.solids[o].write_frame(self.sim.time, surface.vertices, surface.faces, surface.point_data)
 
 
-def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print) -> RunResult:
+def series_names(scene) -> list[str]:
+    """The series a run of ``scene`` writes (the _Exporter's), to check the output folder before building."""
+    cfg = scene.output
+    return (["fluid"] + ([f"solid_{s.name}" for s in scene.solids] if cfg.write_solids else [])
+            + ([f"tets_{s.name}" for s in scene.solids if s.shape == "soft"] if cfg.tets else []))
+
+
+def _output_directory(scene, out_dir, overwrite) -> OutputDirectory:
+    """The run's output folder, checked (nothing created): a ConfigError naming --out or output.directory."""
+    out = OutputDirectory(out_dir or scene.output_directory, overwrite=overwrite)
+    try:
+        out.check(series_names(scene))
+    except OutputDirectoryError as err:
+        key = "--out" if out_dir else "output.directory" if scene.output.directory else "output folder (default)"
+        raise ConfigError(scene.source, [(key, str(err))]) from None
+    return out
+
+
+def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print, overwrite=False) -> RunResult:
     """Run ``scene`` (a validated :class:`taichi_tube.config.Scene`) to its end time (or ``end_time``
-    seconds, or ``steps`` steps). Initialises Taichi with the scene's arch and precision."""
+    seconds, or ``steps`` steps). Initialises Taichi with the scene's arch and precision. ``overwrite``:
+    replace files in the output folder named like this run's that no previous run of ours wrote."""
     sim_cfg = scene.simulation
+    out = _output_directory(scene, out_dir, overwrite)
     runtime.init(arch=sim_cfg.arch, precision=sim_cfg.precision)
     t_build = time.perf_counter()
     sim = Simulation(scene)
     build_seconds = time.perf_counter() - t_build
     end = sim_cfg.end_time if end_time is None else float(end_time)
-    out = OutputDirectory(out_dir or scene.output_directory)
-    out.start()
+    out.start(series_names(scene))
     exporter = _Exporter(sim, out)
     frame_dt = 1.0 / scene.output.fps
     next_frame = 0.0

@@ -1,5 +1,7 @@
 """Bad input through the command line (issue 11, classes 5-10): a non-zero exit, one short message
 naming the key, file or step and the fix, nothing written, the user's files untouched."""
+import os
+
 import numpy as np
 import pytest
 
@@ -136,3 +138,51 @@ def test_crushed_fluid_stops_naming_the_step_and_region(tmp_path, monkeypatch, c
     assert "Traceback" not in text
     assert "step 1 (t = 0 s): the fluid is crushed: 120 particles in (1.99" in text, text
     assert "up to 119 neighbours within h" in text and "3.7 times the 33 of fluid at rest" in text, text
+
+
+NO_SOLIDS = SCENE.split("solids:")[0]
+
+
+@pytest.mark.parametrize("make, out, words", [
+    (lambda d: (d / "afile").write_text("mine"), "afile/out", ["--out", "lies under", "which is a file"]),
+    (lambda d: (d / "afile").write_text("mine"), "afile", ["--out", "exists and is not a folder"]),
+    (lambda d: [(d / "out").mkdir(), (d / "out" / "fluid_00000.vtu").write_text("mine"),
+                (d / "out" / "fluid.pvd").write_text("mine")], "out",
+     ["--out", "2 file(s) named like this run's outputs", "--overwrite"]),
+], ids=["under_a_file", "on_a_file", "foreign_frames"])
+def test_unusable_output_folder_is_refused_before_building(tmp_path, monkeypatch, capsys, make, out, words):
+    make(tmp_path)
+    before = {p: p.read_text() for p in tmp_path.rglob("*") if p.is_file()}
+    code, text = _cli(tmp_path, monkeypatch, capsys, ["run", "--steps", "1", "--no-progress", "--out", out], NO_SOLIDS)
+    assert code == 2 and "Traceback" not in text
+    for word in words:
+        assert word in text, (word, text)
+    assert "skipped:" not in text                     # refused before the solver was built
+    after = {p: p.read_text() for p in tmp_path.rglob("*") if p.is_file() and p.name != "scene.yaml"}
+    assert after == before                            # the user's files untouched, nothing added
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root may write anywhere")
+def test_unwritable_output_folder_is_refused(tmp_path, monkeypatch, capsys):
+    (tmp_path / "locked").mkdir(mode=0o555)
+    code, text = _cli(tmp_path, monkeypatch, capsys, ["run", "--steps", "1", "--no-progress", "--out", "locked/out"],
+                      NO_SOLIDS)
+    assert code == 2 and "Traceback" not in text and "permission denied" in text
+
+
+def test_rerun_keeps_the_users_own_files(tmp_path, monkeypatch, capsys):
+    """A second run into a folder replaces the first run's files (its manifest lists them) and keeps the
+    user's .vtu / .pvd files that merely look like outputs."""
+    argv = ["run", "--steps", "2", "--no-progress", "--out", "out", "--set", "output.fps=1000"]
+    code, text = _cli(tmp_path, monkeypatch, capsys, argv, NO_SOLIDS)
+    assert code == 0, text
+    first = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert "fluid_00002.vtu" in first                 # frames at t = 0, dt, 2 dt
+    mine = {"mine_00000.vtu": "my frame", "mine.pvd": "my series", "notes.txt": "notes"}
+    for name, text_ in mine.items():
+        (tmp_path / "out" / name).write_text(text_)
+    code, text = _cli(tmp_path, monkeypatch, capsys, [*argv[:2], "1", *argv[3:]], NO_SOLIDS)
+    assert code == 0, text
+    names = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert "fluid_00002.vtu" not in names and "fluid_00001.vtu" in names          # the first run's third frame went
+    assert all((tmp_path / "out" / name).read_text() == text_ for name, text_ in mine.items())

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from taichi_tube.io import vtk
-from taichi_tube.io.vtk import (MeshSeriesWriter, OutputDirectory, SeriesWriter, package_versions,
-                                write_manifest)
+from taichi_tube.io.vtk import (MeshSeriesWriter, OutputDirectory, OutputDirectoryError, SeriesWriter,
+                                package_versions, write_manifest)
 
 
 def frame_fields(rng, n, dtype):
@@ -142,26 +142,43 @@ def test_output_directory_is_created_only_on_start(tmp_path):
 
 def test_new_run_clears_the_previous_runs_files_only(tmp_path, rng):
     first = OutputDirectory(tmp_path)
-    first.start()
+    first.start(["fluid", "old_solid"])
     fluid = first.series("fluid")
     for t in (0.0, 0.1, 0.2):
         fluid.write_frame(t, rng.uniform(size=(3, 3)))
     first.mesh_series("old_solid").write_frame(0.0, rng.uniform(size=(3, 3)), np.array([[0, 1, 2]]))
-    write_manifest(tmp_path, {}, {}, [], versions={})
+    first.write_scene()
+    write_manifest(tmp_path, {}, {}, [], versions={}, outputs=first.listing())
     (tmp_path / ".fluid_00003.vtu.abc.tmp").write_text("left by a killed run")
-    (tmp_path / "notes.txt").write_text("mine")
+    mine = {"notes.txt": "mine", "mine_00000.vtu": "my frame", "mine.pvd": "my series", "fluid_a.pvd": "mine too"}
+    for name, text in mine.items():
+        (tmp_path / name).write_text(text)
     (tmp_path / "frames_keep").mkdir()
 
-    with pytest.raises(FileExistsError, match="previous run"):
-        OutputDirectory(tmp_path, overwrite=False).start()
-    assert (tmp_path / "fluid_00002.vtu").exists()                       # refused: nothing removed
-
     second = OutputDirectory(tmp_path)
-    second.start()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["frames_keep", "notes.txt"]
+    second.start(["fluid"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["frames_keep", *mine])
+    assert all((tmp_path / name).read_text() == text for name, text in mine.items())      # untouched
     second.series("fluid").write_frame(0.0, rng.uniform(size=(3, 3)))
     assert pvd_frames(tmp_path / "fluid.pvd") == [(0.0, "fluid_00000.vtu")]
     assert not (tmp_path / "fluid_00001.vtu").exists()
+
+
+def test_files_named_like_a_runs_that_no_manifest_lists_are_refused(tmp_path, rng):
+    """A user's fluid_00000.vtu (or a killed run's frames, which no manifest lists): refused, untouched;
+    replaced only with overwrite."""
+    (tmp_path / "fluid_00000.vtu").write_text("mine")
+    (tmp_path / "scene.pvd").write_text("mine too")
+    with pytest.raises(OutputDirectoryError, match="2 file.*fluid_00000.vtu.*--overwrite"):
+        OutputDirectory(tmp_path).start(["fluid"])
+    assert (tmp_path / "fluid_00000.vtu").read_text() == "mine" and (tmp_path / "scene.pvd").read_text() == "mine too"
+    (tmp_path / "scene.pvd").unlink()
+    out = OutputDirectory(tmp_path)
+    out.start([])                                   # a run announcing no fluid series passes ...
+    with pytest.raises(OutputDirectoryError, match="fluid_00000.vtu"):
+        out.series("fluid")                         # ... until it claims one
+    OutputDirectory(tmp_path, overwrite=True).start(["fluid"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
 
 
 def test_scene_pvd_lists_each_series_latest_frame_at_every_time(tmp_path, rng):
@@ -191,13 +208,15 @@ def test_scene_pvd_lists_each_series_latest_frame_at_every_time(tmp_path, rng):
     assert temp_files(tmp_path) == []
     with pytest.raises(ValueError, match="reserved"):
         out.series("scene")
-    assert "scene.pvd" in [p.name for p in OutputDirectory(tmp_path).stale_files()]     # a run's file
+    assert "scene.pvd" in [p.name for p in OutputDirectory(tmp_path).conflicts([])]     # a run's file
 
 
 def test_start_refuses_a_file_in_the_way(tmp_path):
     (tmp_path / "scene").write_text("")
-    with pytest.raises(FileExistsError, match="not a directory"):
+    with pytest.raises(OutputDirectoryError, match="not a folder"):
         OutputDirectory(tmp_path / "scene").start()
+    with pytest.raises(OutputDirectoryError, match="under .*scene, which is a file"):
+        OutputDirectory(tmp_path / "scene" / "out").check()
 
 
 def test_manifest(tmp_path):

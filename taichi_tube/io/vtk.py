@@ -14,9 +14,11 @@ cut).  A frame whose write fails leaves no file behind, and the ``.pvd`` keeps l
 the frames that exist, so ParaView can open the directory at any moment of a run.
 
 :class:`OutputDirectory` creates nothing until :meth:`OutputDirectory.start`, which the run
-calls once the config has validated and the solver is built.  ``start`` on a directory that
-holds a previous run's files removes exactly those files (see :data:`RUN_FILE_PATTERN`) and
-leaves anything else alone; with ``overwrite=False`` it refuses instead.
+calls once the config has validated and the solver is built (:meth:`OutputDirectory.check` first,
+before building).  ``start`` on a directory that holds a previous run's files removes exactly the
+files that run's manifest lists (and hidden temp files of ours) and leaves anything else alone; a
+file named like one this run writes that no manifest lists (the user's, or a killed run's) is
+replaced only with ``overwrite=True``, else refused (:class:`OutputDirectoryError`).
 """
 from __future__ import annotations
 
@@ -39,9 +41,8 @@ SCENE_PVD = "scene.pvd"
 RIGID_BODIES_CSV = "rigid_bodies.csv"
 FRAME_DIGITS = 5
 TEMP_SUFFIX = ".tmp"
-# files a run owns: frames, series indices, the manifest, and temp files left by a killed process
-RUN_FILE_PATTERN = re.compile(r"(.+_\d{%d}\.vtu|.+\.pvd|%s|%s|\..+%s)" % (
-    FRAME_DIGITS, re.escape(MANIFEST_NAME), re.escape(RIGID_BODIES_CSV), re.escape(TEMP_SUFFIX)))
+# hidden temp files of _atomic_write ('.<name>.<random>.tmp'), left by a killed process
+TEMP_PATTERN = re.compile(r"\..+\.[^.]+%s" % re.escape(TEMP_SUFFIX))
 _SERIES_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 
 
@@ -216,39 +217,89 @@ def write_manifest(directory, resolved_config: dict, timings: dict, skipped, ver
 
 # ----------------------------------------------------------------------------- directory
 
+class OutputDirectoryError(Exception):
+    """The output directory cannot be used: a file in the way, not writable, or holding files named
+    like this run's outputs that no previous run of ours wrote."""
+
+
+def _series_pattern(name: str) -> re.Pattern:
+    return re.compile(r"%s(\.pvd|_\d{%d}\.vtu)" % (re.escape(name), FRAME_DIGITS))
+
+
 class OutputDirectory:
     """The run's output directory, created only by :meth:`start`.
 
-    ``start`` on an existing directory removes the files a previous run left (names matching
-    :data:`RUN_FILE_PATTERN`: ``*_00000.vtu`` frames, ``*.pvd``, ``manifest.json``, ``rigid_bodies.csv``, hidden
-    ``*.tmp`` files), so stale frames of a longer earlier run never mix with new ones; other
-    files and sub-directories are kept.  With ``overwrite=False`` it raises FileExistsError
-    instead of removing anything.  :meth:`write_scene` indexes all its series in ``scene.pvd``.
+    A previous run's files are those its ``manifest.json`` lists (``outputs``: ``scene.pvd``, each
+    series' ``.pvd`` and frames, ``rigid_bodies.csv``) plus the manifest and hidden ``*.tmp`` files;
+    ``start`` removes them, so stale frames of a longer earlier run never mix with new ones. Other
+    files are kept, unless named like a file this run writes (``series_names``' ``.pvd`` and frames,
+    ``scene.pvd``, ``rigid_bodies.csv``): those are replaced with ``overwrite=True``, else refused.
+    :meth:`write_scene` indexes all its series in ``scene.pvd``.
     """
 
-    def __init__(self, path, overwrite: bool = True):
+    def __init__(self, path, overwrite: bool = False):
         self.path = Path(path)
         self.overwrite = overwrite
         self.started = False
         self._series: list[_Series] = []      # in the order they were claimed: the scene's parts
 
-    def stale_files(self) -> list[Path]:
+    def previous_run_files(self) -> list[Path]:
+        """The files the last run of ours here wrote, from its manifest ([] without one)."""
         if not self.path.is_dir():
             return []
-        return sorted(p for p in self.path.iterdir() if p.is_file() and RUN_FILE_PATTERN.fullmatch(p.name))
+        temps = [p for p in self.path.iterdir() if p.is_file() and TEMP_PATTERN.fullmatch(p.name)]
+        try:
+            outputs = json.loads((self.path / MANIFEST_NAME).read_text(encoding="utf-8"))["outputs"]
+            names = [MANIFEST_NAME, outputs.get("scene"), outputs.get("rigid_bodies")]
+            for name, series in outputs["series"].items():
+                names += [series["pvd"]] + [f"{name}_{k:0{FRAME_DIGITS}d}.vtu" for k in range(int(series["frames"]))]
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            return sorted(temps)
+        listed = [self.path / n for n in names if isinstance(n, str) and Path(n).name == n]
+        return sorted(set(temps) | {p for p in listed if p.is_file()})
 
-    def start(self) -> Path:
-        """Create the directory (and parents) and clear a previous run's files; idempotent."""
+    def conflicts(self, series_names, fixed: bool = True) -> list[Path]:
+        """Files here, not a previous run's, named like one a run with ``series_names`` writes (with
+        ``fixed``: or like scene.pvd, rigid_bodies.csv, manifest.json)."""
+        if not self.path.is_dir():
+            return []
+        ours = set(self.previous_run_files())
+        patterns = [_series_pattern(n) for n in series_names]
+        fixed = {SCENE_PVD, RIGID_BODIES_CSV, MANIFEST_NAME} if fixed else set()
+        return sorted(p for p in self.path.iterdir() if p not in ours and p.is_file()
+                      and (p.name in fixed or any(r.fullmatch(p.name) for r in patterns)))
+
+    def check(self, series_names=()) -> None:
+        """Raise :class:`OutputDirectoryError` unless :meth:`start` can use the directory for a run
+        writing ``series_names``; creates and removes nothing."""
+        existing = next((p for p in (self.path, *self.path.parents) if p.exists()), None)
+        if self.path.exists() and not self.path.is_dir():
+            raise OutputDirectoryError(f"{self.path} exists and is not a folder; remove it or choose another folder")
+        if existing is not None and not existing.is_dir():
+            raise OutputDirectoryError(f"{self.path} lies under {existing}, which is a file, not a folder; choose "
+                                       f"another folder")
+        if existing is not None and not os.access(existing, os.W_OK | os.X_OK):
+            raise OutputDirectoryError(f"{self.path}: cannot write in {existing} (permission denied); choose a "
+                                       f"folder you can write to")
+        foreign = [] if self.overwrite else self.conflicts(series_names)
+        if foreign:
+            raise OutputDirectoryError(f"{self.path} holds {len(foreign)} file(s) named like this run's outputs "
+                                       f"that no finished run of ours listed (e.g. {foreign[0].name}: yours, or a "
+                                       f"killed run's); move them, choose another folder, or pass --overwrite "
+                                       f"to replace them")
+
+    def start(self, series_names=()) -> Path:
+        """Check, create the directory (and parents) and clear a previous run's files (and, with
+        ``overwrite``, other files named like this run's); idempotent."""
         if self.started:
             return self.path
-        if self.path.exists() and not self.path.is_dir():
-            raise FileExistsError(f"{self.path}: exists and is not a directory; remove it or set output.directory")
-        stale = self.stale_files()
-        if stale and not self.overwrite:
-            raise FileExistsError(f"{self.path}: holds {len(stale)} files of a previous run (e.g. {stale[0].name}); "
-                                  f"remove them, allow overwriting or set output.directory")
-        self.path.mkdir(parents=True, exist_ok=True)
-        for p in stale:
+        self.check(series_names)
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise OutputDirectoryError(f"{self.path}: cannot create the folder ({e.strerror}); choose another "
+                                       f"folder") from None
+        for p in self.previous_run_files() + (self.conflicts(series_names) if self.overwrite else []):
             p.unlink(missing_ok=True)
         self.started = True
         return self.path
@@ -262,6 +313,12 @@ class OutputDirectory:
         if writer.series_name in {w.series_name for w in self._series}:
             raise ValueError(f"series_name: {writer.series_name!r} is already used in {self.path}; "
                              f"give each series its own name")
+        taken = self.conflicts([writer.series_name], fixed=False)
+        if taken and not self.overwrite:
+            raise OutputDirectoryError(f"{self.path} holds {taken[0].name}, which series {writer.series_name!r} "
+                                       f"would overwrite; move it or choose another folder")
+        for p in taken:
+            p.unlink()
         self._series.append(writer)
         return writer
 
