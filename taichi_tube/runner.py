@@ -125,7 +125,7 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
     next_frame = 0.0
     for line in sim.skipped:
         log(f"skipped: {line}")
-    warnings = scene.warnings()
+    warnings = scene.warnings() + runtime.notes()
     for line in warnings:
         log(f"warning: {line}")
 
@@ -161,8 +161,9 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
         outputs = out.listing()
         if exporter.bodies is not None:
             outputs["rigid_bodies"] = RIGID_BODIES_CSV
-        write_manifest(out.path, dict(scene.resolved_dict(), summary=summary), timings, sim.skipped,
-                       outputs=outputs)
+        resolved = scene.resolved_dict()
+        resolved["simulation"]["arch"] = runtime.arch()      # what ran (Taichi falls back to the CPU without a GPU)
+        write_manifest(out.path, dict(resolved, summary=summary), timings, sim.skipped, outputs=outputs)
     log(f"{status}: {sim.steps} steps, {exporter.frames} frames, {summary['ms_per_step']:.1f} ms/step, "
         f"{summary['pushed_out_particles']} particles moved by the push-out, "
         f"{summary['particles_inside_solids_at_end']} particles inside solids at the end -> {out.path}")

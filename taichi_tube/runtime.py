@@ -1,7 +1,14 @@
-"""The one place that calls ``ti.init``: arch, precision, threads and the offline cache."""
+"""The one place that calls ``ti.init``: arch, precision, threads and the offline cache.
+
+What did not go as asked is kept for the run's log and manifest (:func:`notes`): an offline cache
+folder that cannot be written (an unwritable HOME: Taichi would crash at exit) is replaced by a
+temporary one, and :func:`arch` is the arch Taichi runs on (it falls back to the CPU without a GPU).
+"""
 from __future__ import annotations
 
 import os
+import tempfile
+from pathlib import Path
 
 import taichi as ti
 
@@ -24,19 +31,52 @@ def init(arch: str = "cpu", precision: str = "f32", cache_dir: str | None = None
         raise ValueError(f"precision: unknown value {precision!r}; use one of {sorted(_PRECISIONS)}")
     wanted = dict(arch=arch, precision=precision, cache_dir=cache_dir, offline_cache=offline_cache,
                   cpu_threads=cpu_threads, debug=debug)
-    if _state == wanted:
+    if {k: _state.get(k) for k in wanted} == wanted:
         return
     kwargs = dict(arch=_ARCHS[arch], default_fp=_PRECISIONS[precision], offline_cache=offline_cache,
                   debug=debug, log_level=ti.WARN)
     if cache_dir is None:
         cache_dir = os.environ.get("TAICHI_TUBE_CACHE_DIR")
+    notes = []
+    usable = _writable_folder(Path(cache_dir) if cache_dir else Path.home() / ".cache" / "taichi" / "ticache")
+    if usable is None:
+        fallback = tempfile.mkdtemp(prefix="taichi_tube_kernels_")
+        notes.append(f"the kernel cache folder {cache_dir or '~/.cache/taichi'} cannot be written (HOME="
+                     f"{os.environ.get('HOME')}); kernels are cached in {fallback} for this run only (set "
+                     f"TAICHI_TUBE_CACHE_DIR to a writable folder to keep them)")
+        cache_dir = fallback
     if cache_dir:
-        kwargs["offline_cache_file_path"] = cache_dir
+        kwargs["offline_cache_file_path"] = str(cache_dir)
     if cpu_threads:
         kwargs["cpu_max_num_threads"] = cpu_threads
     ti.init(**kwargs)
+    used = next((name for name, a in _ARCHS.items() if a == ti.lang.impl.current_cfg().arch), str(
+        ti.lang.impl.current_cfg().arch))
+    if used != arch:
+        notes.append(f"simulation.arch: {arch} is not available on this machine; Taichi runs on {used}")
     _state.clear()
-    _state.update(wanted)
+    _state.update(wanted, arch_used=used, notes=notes)
+
+
+def _writable_folder(path: Path):
+    """``path`` once created and proven writable (a file made and removed in it), else None."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError:
+        return None
+    return path
+
+
+def arch() -> str:
+    """The arch Taichi runs on ('cpu' where 'cuda' was asked for but no GPU is found)."""
+    return _state["arch_used"]
+
+
+def notes() -> list[str]:
+    """What :func:`init` could not do as asked, one line each (for the run's log and manifest)."""
+    return list(_state.get("notes", []))
 
 
 def is_initialized() -> bool:

@@ -11,6 +11,7 @@ SCENE = """
 simulation:
   particle_radius: 0.05
   end_time: 0.02
+  precision: f64            # the tests' Taichi session (conftest.py): a run keeps it
 fluid:
   blocks:
     - {min: [0.0, 0.0, 0.0], max: [0.4, 0.4, 0.4]}
@@ -186,3 +187,27 @@ def test_rerun_keeps_the_users_own_files(tmp_path, monkeypatch, capsys):
     names = sorted(p.name for p in (tmp_path / "out").iterdir())
     assert "fluid_00002.vtu" not in names and "fluid_00001.vtu" in names          # the first run's third frame went
     assert all((tmp_path / "out" / name).read_text() == text_ for name, text_ in mine.items())
+
+
+def test_unwritable_home_and_missing_gpu_run_on_and_say_so(tmp_path):
+    """HOME a file (Taichi's kernel cache cannot be made: it crashed at exit) and --arch cuda: the run
+    completes, warns, and its manifest records the arch Taichi ran on. In a fresh process: Taichi is
+    initialised once per process."""
+    import json
+    import subprocess
+    import sys
+    (tmp_path / "home").write_text("a file, not a folder")
+    (tmp_path / "scene.yaml").write_text(NO_SOLIDS)
+    env = {k: v for k, v in os.environ.items() if k != "TAICHI_TUBE_CACHE_DIR"} | {"HOME": str(tmp_path / "home")}
+    proc = subprocess.run([sys.executable, "-m", "taichi_tube", "run", "scene.yaml", "--steps", "2", "--no-progress",
+                           "--out", "out", "--arch", "cuda"], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=600)
+    text = proc.stdout + proc.stderr
+    assert proc.returncode == 0, text
+    assert "Traceback" not in text
+    assert "warning: the kernel cache folder ~/.cache/taichi cannot be written" in text
+    manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    ran_on = "cuda" if "Starting on arch=cuda" in text else "cpu"       # Taichi's own start-up line
+    assert manifest["config"]["simulation"]["arch"] == ran_on
+    if ran_on == "cpu":
+        assert "warning: simulation.arch: cuda is not available on this machine; Taichi runs on cpu" in text

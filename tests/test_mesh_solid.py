@@ -362,6 +362,16 @@ def test_moving_mesh_is_queried_in_its_body_frame_and_cached_on_disk(tmp_path):
     assert o[:, 4] == pytest.approx(0.5)
 
 
+def test_unwritable_mesh_cache_builds_without_it(tmp_path):
+    """A cache folder that cannot be made (an unwritable HOME: here under a file): built, said so, no error."""
+    from taichi_tube.solids.solid_set import SolidSet
+    scene = config.load_scene(mesh_scene(tmp_path))
+    (tmp_path / "home").write_text("a file, not a folder")
+    solids = SolidSet(scene.solids, 4 * 0.025, mesh_cache_dir=tmp_path / "home" / "cache")
+    assert "built, not kept in the disk cache (cannot write" in solids.mesh_log[0]
+    assert solids.meshes.sdf.node_fields(0)["phi"].size > 0
+
+
 def test_grid_mode_in_the_boundary_matches_per_particle_values():
     """Two equal moving balls, one per particle and one with grid values (no closest-triangle search),
     seen by the same particles relative to each: rho_B, its gradient, the closest point, the owner and

@@ -39,6 +39,7 @@ Static grids can be kept on disk per mesh (:meth:`MeshSet.load_or_refresh`): the
 pseudo-normals, curvature) keyed by the mesh, its grid and the precision; grid values are recomputed
 from it on load (milliseconds), so they always match the boundary's Tube Maps function.
 """
+import contextlib
 import hashlib
 import os
 import pathlib
@@ -311,11 +312,17 @@ class MeshSet:
         self.refresh(m)
         arrays = {name: field.to_numpy()[first:first + count] for name, (field, first, count) in rows.items()}
         arrays["tri"] = np.where(arrays["tri"] >= 0, arrays["tri"] - face_base, -1)
-        path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")   # parallel runs: one each
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **arrays)
-        tmp.replace(path)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with open(tmp, "wb") as fh:
+                np.savez(fh, **arrays)
+            tmp.replace(path)
+        except OSError as e:                            # an unwritable HOME: run on without the cache
+            with contextlib.suppress(OSError):
+                tmp.unlink(missing_ok=True)
+            self._log(m, f"built, not kept in the disk cache (cannot write {path.parent}: {e.strerror}; set "
+                         f"cache: false on the solid to skip it)")
         return False
 
     # ------------------------------------------------------------------ queries (body frame of mesh m)
