@@ -50,6 +50,9 @@ BAD = [
     ("overlapping_blocks", ["validate", "--set", "fluid.blocks=[{min: [0, 0, 0], max: [0.3, 0.4, 0.4]}, "
                                                  "{min: [0.2, 0, 0], max: [0.4, 0.4, 0.4]}]"], None,
      ["fluid.blocks[1]", "overlaps fluid.blocks[0]"]),
+    ("coinciding_particles", ["validate", "--set", "fluid.particles=[{position: [2, 2, 2]}, {position: [3, 2, 2]}, "
+                                                   "{position: [2, 2, 2]}]"], None,
+     ["fluid.particles[2]", "same position as fluid.particles[0]"]),
     ("end_time_nan", ["run", "--end-time", "nan"], None, ["--end-time", "finite"]),
     ("end_time_inf", ["run", "--end-time", "inf"], None, ["--end-time", "finite"]),
     ("density_huge", ["validate", "--set", "fluid.density0=1.0e30"], None, ["fluid.density0", "<="]),

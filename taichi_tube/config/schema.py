@@ -302,7 +302,7 @@ class Scene(ConfigModel):
     # -- checks that need several sections or geometry --------------------------
     @model_validator(mode="after")
     def _semantics(self):
-        problems = self._empty_blocks() + self._overlapping_blocks() + self._duplicate_names() + self._outside_domain()
+        problems = self._empty_blocks() + self._coinciding_fluid() + self._duplicate_names() + self._outside_domain()
         if not problems:
             problems = self._fluid_inside_solids()
         if problems:
@@ -322,9 +322,10 @@ class Scene(ConfigModel):
                     break
         return out
 
-    def _overlapping_blocks(self) -> list[tuple[str, str]]:
+    def _coinciding_fluid(self) -> list[tuple[str, str]]:
         """Blocks whose boxes share volume: each fills the shared part with its own lattice, so the
-        fluid starts there at up to twice its rest density (blocks that touch at a face are fine)."""
+        fluid starts there at up to twice its rest density (blocks that touch at a face are fine); single
+        particles at one position."""
         out = []
         blocks = self.fluid.blocks
         for i, b in enumerate(blocks):
@@ -335,6 +336,12 @@ class Scene(ConfigModel):
                     out.append((f"fluid.blocks[{i}]", f"overlaps fluid.blocks[{j}] (by {_vec(depth)} m): both fill the "
                                                       f"shared part, doubling the particles there; make the blocks "
                                                       f"touch (one's max at the other's min) instead of overlap"))
+        positions = np.array([p.position for p in self.fluid.particles]).reshape(-1, 3)
+        _, first, counts = np.unique(positions, axis=0, return_index=True, return_counts=True)
+        for i in sorted(first[counts > 1]):
+            twins = np.flatnonzero(np.all(positions == positions[i], axis=1))[1:]
+            out.append((f"fluid.particles[{twins[0]}]", f"lies at the same position as fluid.particles[{i}] "
+                                                        f"{_vec(positions[i])}; remove one of them"))
         return out
 
     def _duplicate_names(self) -> list[tuple[str, str]]:
