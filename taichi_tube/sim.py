@@ -31,8 +31,8 @@ from collections import defaultdict
 
 from taichi_tube import scene as scene_builder
 from taichi_tube.config.resources import REST_NEIGHBORS
-from taichi_tube.sph.neighbors import NeighborOverflow
 from taichi_tube.sph.integrate import Integrator
+from taichi_tube.sph.neighbors import NeighborOverflow
 
 
 RELAX_DAMPING = 0.9        # velocity kept per settling step: terminal speed 10 g dt, e-fold time 10 dt
@@ -82,10 +82,9 @@ class Simulation:
     def _crushed(self, err) -> str:
         """Where and how far the fluid is compressed, when a neighbour list overflows."""
         x = self.parts.grid.crowded(self.particles.x, self.particles.num_active)
-        lo, hi = x.min(axis=0), x.max(axis=0)
-        at = lambda v: "(" + ", ".join(f"{c:.4g}" for c in v) + ")"
+        lo, hi = ("(" + ", ".join(f"{c:.4g}" for c in corner) + ")" for corner in (x.min(axis=0), x.max(axis=0)))
         return (f"step {self.steps + 1} (t = {self.time:.6g} s): the fluid is crushed: {len(x)} particles in "
-                f"{at(lo)} .. {at(hi)} have up to {err.needed} neighbours within h, {err.needed / REST_NEIGHBORS:.1f} "
+                f"{lo} .. {hi} have up to {err.needed} neighbours within h, {err.needed / REST_NEIGHBORS:.1f} "
                 f"times the {REST_NEIGHBORS:.0f} of fluid at rest (the lists hold {err.capacity}); start the fluid "
                 f"off the walls and other fluid, or lower simulation.time_step.max or cfl")
 

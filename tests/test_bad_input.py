@@ -41,6 +41,8 @@ BAD = [
      ["simulation.end_time", "not a yes/no value"]),
     ("bool_in_vector", ["validate", "--set", "simulation.gravity=[0, on, 0]"], None,
      ["simulation.gravity", "not a yes/no value"]),
+    ("bool_in_optional_vector", ["validate", "--set", "solids[0].rotation_deg=[0, yes, 0]"], None,
+     ["solids[0].rotation_deg", "not a yes/no value"]),
     ("bool_as_literal_int", ["validate", "--set", "boundary.order=true"], None, ["boundary.order", "yes/no"]),
     ("xsph_above_one", ["validate", "--set", "simulation.viscosity.coefficient=1000"], None,
      ["simulation.viscosity.coefficient", "<= 1"]),

@@ -85,8 +85,11 @@ def _holds_bool(tp, value) -> bool:
     """A boolean where ``tp`` wants a number: the value itself, or an entry of a number tuple or list."""
     if isinstance(value, bool):
         return _takes_number_not_bool(tp)
-    while typing.get_origin(tp) is Annotated:
-        tp = typing.get_args(tp)[0]
+    while typing.get_origin(tp) in (Annotated, Union, types.UnionType):   # Annotated, Optional: the inner type
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if typing.get_origin(tp) is not Annotated and len(args) != 1:
+            return False
+        tp = args[0]
     if typing.get_origin(tp) in (tuple, list) and isinstance(value, (list, tuple)):
         args = [a for a in typing.get_args(tp) if a is not Ellipsis]
         return bool(args) and any(_holds_bool(args[min(i, len(args) - 1)], v) for i, v in enumerate(value))
@@ -99,12 +102,13 @@ class ConfigModel(BaseModel):
     @model_validator(mode="before")
     @classmethod
     def _no_bool_for_numbers(cls, data):
-        if isinstance(data, dict):
-            bad = [k for k, v in data.items() if k in cls.model_fields and _holds_bool(cls.model_fields[k].annotation, v)]
-            if bad:
-                raise cross_field_error(*[(k, f"expected a number, not a yes/no value (got {short_repr(data[k])}: YAML reads "
-                                              f"true, false, yes, no, on and off as booleans); write the number")
-                                          for k in bad])
+        fields = cls.model_fields
+        bad = [k for k, v in data.items() if k in fields and _holds_bool(fields[k].annotation, v)] \
+            if isinstance(data, dict) else []
+        if bad:
+            raise cross_field_error(*[(k, f"expected a number, not a yes/no value (got {short_repr(data[k])}: YAML "
+                                          f"reads true, false, yes, no, on and off as booleans); write the number")
+                                      for k in bad])
         return data
 
 

@@ -103,7 +103,8 @@ def _did_you_mean(word, options) -> str:
     synonym = _SYNONYMS.get(word.lower()) if isinstance(word, str) else None
     if synonym in [str(o) for o in options]:
         return f"did you mean {synonym!r}? "
-    close = difflib.get_close_matches(word if isinstance(word, str) else short_repr(word), [str(o) for o in options], n=1, cutoff=0.6)
+    text = word if isinstance(word, str) else short_repr(word)
+    close = difflib.get_close_matches(text, [str(o) for o in options], n=1, cutoff=0.6)
     return f"did you mean {close[0]!r}? " if close else ""
 
 

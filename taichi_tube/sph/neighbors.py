@@ -20,8 +20,8 @@
 Lists are stored as fixed rows, ``neighbors[i, 0:num_neighbors[i]]``, contiguous per
 particle (i32; each row has one spare column, the write slot of the branchless append).
 A particle with more than ``max_neighbors`` neighbours makes :meth:`build` raise a
-:class:`NeighborOverflow` (a ValueError) naming the count needed; :meth:`NeighborGrid.crowded` says where. Positions must be finite (NaN is binned safely but
-gets no neighbours).
+:class:`NeighborOverflow` (a ValueError) naming the count needed; :meth:`NeighborGrid.crowded` says
+where. Positions must be finite (NaN is binned safely but gets no neighbours).
 
 Solvers sum over neighbours with :meth:`NeighborGrid.for_all_neighbors` and a small task
 function per physics term (see its docstring). :meth:`NeighborGrid.sort_order` gives the
@@ -126,11 +126,12 @@ class NeighborGrid:
         self._build(x, n)
         needed = int(self._overflow[None])
         if needed:
-            raise NeighborOverflow(needed, self.max_neighbors, f"NeighborGrid.build: a particle has {needed} neighbours within the support "
-                             f"radius h={self.h}, more than max_neighbors={self.max_neighbors}; construct "
-                             f"NeighborGrid with max_neighbors >= {needed} (some headroom helps), or, if the "
-                             f"fluid is not meant to be that compressed, look for a blow-up (too large a "
-                             f"time step, particles collapsing onto each other)")
+            raise NeighborOverflow(needed, self.max_neighbors,
+                                   f"NeighborGrid.build: a particle has {needed} neighbours within the support "
+                                   f"radius h={self.h}, more than max_neighbors={self.max_neighbors}; construct "
+                                   f"NeighborGrid with max_neighbors >= {needed} (some headroom helps), or, if the "
+                                   f"fluid is not meant to be that compressed, look for a blow-up (too large a "
+                                   f"time step, particles collapsing onto each other)")
 
     def crowded(self, x, n: int):
         """Positions (k, 3) of the particles whose neighbour list is full (after a
