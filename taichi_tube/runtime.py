@@ -40,10 +40,11 @@ def init(arch: str = "cpu", precision: str = "f32", cache_dir: str | None = None
     notes = []
     usable = _writable_folder(Path(cache_dir) if cache_dir else Path.home() / ".cache" / "taichi" / "ticache")
     if usable is None:
-        fallback = tempfile.mkdtemp(prefix="taichi_tube_kernels_")
+        fallback = (_writable_folder(Path(tempfile.gettempdir()) / f"taichi_tube_kernels_{os.getuid()}")
+                    or tempfile.mkdtemp(prefix="taichi_tube_kernels_"))
         notes.append(f"the kernel cache folder {cache_dir or '~/.cache/taichi'} cannot be written (HOME="
-                     f"{os.environ.get('HOME')}); kernels are cached in {fallback} for this run only (set "
-                     f"TAICHI_TUBE_CACHE_DIR to a writable folder to keep them)")
+                     f"{os.environ.get('HOME')}); kernels are cached in {fallback} instead (set "
+                     f"TAICHI_TUBE_CACHE_DIR to a writable folder of your own)")
         cache_dir = fallback
     if cache_dir:
         kwargs["offline_cache_file_path"] = str(cache_dir)
