@@ -97,15 +97,13 @@ def series_names(scene) -> list[str]:
             + ([f"tets_{s.name}" for s in scene.solids if s.shape == "soft"] if cfg.tets else []))
 
 
-def _output_directory(scene, out_dir, overwrite) -> OutputDirectory:
-    """The run's output folder, checked (nothing created): a ConfigError naming --out or output.directory."""
-    out = OutputDirectory(out_dir or scene.output_directory, overwrite=overwrite)
+def _prepare_output(scene, out: OutputDirectory, out_dir, start: bool) -> None:
+    """Check (nothing created) or start the run's output folder: a ConfigError naming --out or output.directory."""
     try:
-        out.check(series_names(scene))
+        (out.start if start else out.check)(series_names(scene))
     except OutputDirectoryError as err:
         key = "--out" if out_dir else "output.directory" if scene.output.directory else "output folder (default)"
         raise ConfigError(scene.source, [(key, str(err))]) from None
-    return out
 
 
 def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print, overwrite=False) -> RunResult:
@@ -113,13 +111,14 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
     seconds, or ``steps`` steps). Initialises Taichi with the scene's arch and precision. ``overwrite``:
     replace files in the output folder named like this run's that no previous run of ours wrote."""
     sim_cfg = scene.simulation
-    out = _output_directory(scene, out_dir, overwrite)
+    out = OutputDirectory(out_dir or scene.output_directory, overwrite=overwrite)
+    _prepare_output(scene, out, out_dir, start=False)
     runtime.init(arch=sim_cfg.arch, precision=sim_cfg.precision)
     t_build = time.perf_counter()
     sim = Simulation(scene)
     build_seconds = time.perf_counter() - t_build
     end = sim_cfg.end_time if end_time is None else float(end_time)
-    out.start(series_names(scene))
+    _prepare_output(scene, out, out_dir, start=True)
     exporter = _Exporter(sim, out)
     frame_dt = 1.0 / scene.output.fps
     next_frame = 0.0

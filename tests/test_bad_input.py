@@ -155,7 +155,8 @@ NO_SOLIDS = SCENE.split("solids:")[0]
     (lambda d: [(d / "out").mkdir(), (d / "out" / "fluid_00000.vtu").write_text("mine"),
                 (d / "out" / "fluid.pvd").write_text("mine")], "out",
      ["--out", "2 file(s) named like this run's outputs", "--overwrite"]),
-], ids=["under_a_file", "on_a_file", "foreign_frames"])
+    (lambda d: None, "x" * 300 + "/out", ["--out", "has 300 bytes, more than the 255"]),
+], ids=["under_a_file", "on_a_file", "foreign_frames", "name_too_long"])
 def test_unusable_output_folder_is_refused_before_building(tmp_path, monkeypatch, capsys, make, out, words):
     make(tmp_path)
     before = {p: p.read_text() for p in tmp_path.rglob("*") if p.is_file()}

@@ -41,6 +41,7 @@ SCENE_PVD = "scene.pvd"
 RIGID_BODIES_CSV = "rigid_bodies.csv"
 FRAME_DIGITS = 5
 TEMP_SUFFIX = ".tmp"
+NAME_MAX = 255                        # bytes in one file name (Linux, macOS, Windows)
 # hidden temp files of _atomic_write ('.<name>.<random>.tmp'), left by a killed process
 TEMP_PATTERN = re.compile(r"\..+\.[^.]+%s" % re.escape(TEMP_SUFFIX))
 _SERIES_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
@@ -272,6 +273,10 @@ class OutputDirectory:
     def check(self, series_names=()) -> None:
         """Raise :class:`OutputDirectoryError` unless :meth:`start` can use the directory for a run
         writing ``series_names``; creates and removes nothing."""
+        long = next((part for part in self.path.parts if len(os.fsencode(part)) > NAME_MAX), None)
+        if long is not None:
+            raise OutputDirectoryError(f"the folder name {long[:20]}... has {len(os.fsencode(long))} bytes, more than "
+                                       f"the {NAME_MAX} a file name may have; choose a shorter one")
         existing = next((p for p in (self.path, *self.path.parents) if p.exists()), None)
         if self.path.exists() and not self.path.is_dir():
             raise OutputDirectoryError(f"{self.path} exists and is not a folder; remove it or choose another folder")
