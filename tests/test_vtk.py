@@ -148,7 +148,9 @@ def test_new_run_clears_the_previous_runs_files_only(tmp_path, rng):
         fluid.write_frame(t, rng.uniform(size=(3, 3)))
     first.mesh_series("old_solid").write_frame(0.0, rng.uniform(size=(3, 3)), np.array([[0, 1, 2]]))
     first.write_scene()
-    write_manifest(tmp_path, {}, {}, [], versions={}, outputs=first.listing())
+    (tmp_path / "checkpoint_00002.npz").write_text("a checkpoint the run lists")
+    outputs = dict(first.listing(), checkpoints=["checkpoint_00002.npz"])
+    write_manifest(tmp_path, {}, {}, [], versions={}, outputs=outputs)
     (tmp_path / ".fluid_00003.vtu.abc.tmp").write_text("left by a killed run")
     mine = {"notes.txt": "mine", "mine_00000.vtu": "my frame", "mine.pvd": "my series", "fluid_a.pvd": "mine too"}
     for name, text in mine.items():

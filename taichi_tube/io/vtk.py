@@ -231,10 +231,11 @@ class OutputDirectory:
     """The run's output directory, created only by :meth:`start`.
 
     A previous run's files are those its ``manifest.json`` lists (``outputs``: ``scene.pvd``, each
-    series' ``.pvd`` and frames, ``rigid_bodies.csv``) plus the manifest and hidden ``*.tmp`` files;
-    ``start`` removes them, so stale frames of a longer earlier run never mix with new ones. Other
-    files are kept, unless named like a file this run writes (``series_names``' ``.pvd`` and frames,
-    ``scene.pvd``, ``rigid_bodies.csv``): those are replaced with ``overwrite=True``, else refused.
+    series' ``.pvd`` and frames, ``rigid_bodies.csv``, ``checkpoints``: a list of names) plus the
+    manifest and hidden ``*.tmp`` files; ``start`` removes them, so stale frames of a longer earlier
+    run never mix with new ones. Other files are kept, unless named like a file this run writes
+    (``series_names``' ``.pvd`` and frames, ``scene.pvd``, ``rigid_bodies.csv``): those are replaced
+    with ``overwrite=True``, else refused.
     :meth:`write_scene` indexes all its series in ``scene.pvd``.
     """
 
@@ -251,7 +252,7 @@ class OutputDirectory:
         temps = [p for p in self.path.iterdir() if p.is_file() and TEMP_PATTERN.fullmatch(p.name)]
         try:
             outputs = json.loads((self.path / MANIFEST_NAME).read_text(encoding="utf-8"))["outputs"]
-            names = [MANIFEST_NAME, outputs.get("scene"), outputs.get("rigid_bodies")]
+            names = [MANIFEST_NAME, outputs.get("scene"), outputs.get("rigid_bodies"), *outputs.get("checkpoints", [])]
             for name, series in outputs["series"].items():
                 names += [series["pvd"]] + [f"{name}_{k:0{FRAME_DIGITS}d}.vtu" for k in range(int(series["frames"]))]
         except (OSError, ValueError, KeyError, TypeError, AttributeError):
