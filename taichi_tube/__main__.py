@@ -21,6 +21,9 @@ def _parser():
     run.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
                      help="override a scene value, e.g. --set boundary.order=1 (repeatable)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument("--overwrite", action="store_true",
+                     help="replace files in the output folder named like this run's outputs that no previous run "
+                          "of ours wrote (a previous run's own files are always replaced)")
     go_on = sub.add_parser("resume", help="continue a stopped run from the newest checkpoint in its output "
                                           "directory (output.checkpoint_every)")
     go_on.add_argument("directory", help="the run's output directory")
@@ -43,8 +46,9 @@ def main(argv=None) -> int:
             return 0
         if args.arch:
             overrides.append(f"simulation.arch={args.arch}")
-        if args.end_time is not None and args.end_time <= 0:
-            raise ConfigError(args.scene, [("--end-time", f"must be > 0 (got {args.end_time})")])
+        if args.end_time is not None and not (math.isfinite(args.end_time) and args.end_time > 0):
+            raise ConfigError(args.scene, [("--end-time", f"must be a finite number of seconds > 0 (got "
+                                                          f"{args.end_time}); or give --steps")])
         if args.steps is not None and args.steps <= 0:
             raise ConfigError(args.scene, [("--steps", f"must be > 0 (got {args.steps})")])
         scene = load_scene(args.scene, overrides)
@@ -55,7 +59,7 @@ def main(argv=None) -> int:
     from taichi_tube.sim import SimulationError
     try:
         result = run(scene, out_dir=args.out, end_time=args.end_time, steps=args.steps,
-                     progress=not args.no_progress)
+                     progress=not args.no_progress, overwrite=args.overwrite)
     except ConfigError as err:              # found while building the solver (e.g. no fluid left)
         print(f"error: {err}", file=sys.stderr)
         return 2

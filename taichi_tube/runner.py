@@ -9,7 +9,9 @@ one collection), ``rigid_bodies.csv`` (with dynamic solids: per frame and body, 
 CSV_COLUMNS), ``manifest.json`` (resolved config, versions, phase timings, what was skipped, the
 run's summary with its leak counts, status, the files written), with ``output.checkpoint_every``:
 ``checkpoint_NNNNN.npz`` (the whole state after frame NNNNN, for :func:`resume`: taichi_tube/checkpoint.py).
-Nothing is written before the scene has validated and the solver is built.
+Nothing is written before the scene has validated and the solver is built; the output folder is
+checked before building (io/vtk.py OutputDirectory: a previous run's files, listed in its manifest, are
+replaced; other files named like this run's only with ``overwrite``).
 """
 import time
 from dataclasses import dataclass
@@ -20,7 +22,8 @@ import numpy as np
 from taichi_tube import runtime
 from taichi_tube.checkpoint import CheckpointError, Checkpoints, latest
 from taichi_tube.io.table import CsvTable
-from taichi_tube.io.vtk import RIGID_BODIES_CSV, OutputDirectory, write_manifest
+from taichi_tube.config import ConfigError
+from taichi_tube.io.vtk import RIGID_BODIES_CSV, OutputDirectory, OutputDirectoryError, write_manifest
 from taichi_tube.sim import Simulation
 from taichi_tube.solids.rigid import CSV_COLUMNS
 
@@ -89,20 +92,40 @@ class _Exporter:
             self.solids[o].write_frame(self.sim.time, surface.vertices, surface.faces, surface.point_data)
 
 
-def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print, resume_from=None) -> RunResult:
+def series_names(scene) -> list[str]:
+    """The series a run of ``scene`` writes (the _Exporter's), to check the output folder before building."""
+    cfg = scene.output
+    return (["fluid"] + ([f"solid_{s.name}" for s in scene.solids] if cfg.write_solids else [])
+            + ([f"tets_{s.name}" for s in scene.solids if s.shape == "soft"] if cfg.tets else []))
+
+
+def _prepare_output(scene, out: OutputDirectory, out_dir, start: bool) -> None:
+    """Check (nothing created) or start the run's output folder: a ConfigError naming --out or output.directory."""
+    try:
+        (out.start if start else out.check)(series_names(scene))
+    except OutputDirectoryError as err:
+        key = "--out" if out_dir else "output.directory" if scene.output.directory else "output folder (default)"
+        raise ConfigError(scene.source, [(key, str(err))]) from None
+
+
+def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print, overwrite=False,
+        resume_from=None) -> RunResult:
     """Run ``scene`` (a validated :class:`taichi_tube.config.Scene`) to its end time (or ``end_time``
-    seconds, or ``steps`` steps). Initialises Taichi with the scene's arch and precision.
+    seconds, or ``steps`` steps). Initialises Taichi with the scene's arch and precision. ``overwrite``:
+    replace files in the output folder named like this run's that no previous run of ours wrote.
     ``resume_from``: a :class:`~taichi_tube.checkpoint.Checkpoint` of this scene in ``out_dir`` to continue
     from (see :func:`resume`)."""
     sim_cfg = scene.simulation
+    out = OutputDirectory(out_dir or scene.output_directory, overwrite=overwrite)
+    if resume_from is None:                              # a resumed run's folder holds its own frames
+        _prepare_output(scene, out, out_dir, start=False)
     runtime.init(arch=sim_cfg.arch, precision=sim_cfg.precision)
     t_build = time.perf_counter()
     sim = Simulation(scene, relax=resume_from is None)
     build_seconds = time.perf_counter() - t_build
     end = sim_cfg.end_time if end_time is None else float(end_time)
-    out = OutputDirectory(out_dir or scene.output_directory)
     if resume_from is None:
-        out.start()
+        _prepare_output(scene, out, out_dir, start=True)
     else:
         out.reopen()
     exporter = _Exporter(sim, out)
@@ -113,7 +136,7 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
     first_step = sim.steps
     for line in sim.skipped:
         log(f"skipped: {line}")
-    warnings = scene.warnings()
+    warnings = scene.warnings() + runtime.notes()
     for line in warnings:
         log(f"warning: {line}")
 
@@ -159,8 +182,9 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
             outputs["rigid_bodies"] = RIGID_BODIES_CSV
         if checkpoints is not None:
             outputs["checkpoints"] = checkpoints.files()
-        write_manifest(out.path, dict(scene.resolved_dict(), summary=summary), timings, sim.skipped,
-                       outputs=outputs)
+        resolved = scene.resolved_dict()
+        resolved["simulation"]["arch"] = runtime.arch()      # what ran (Taichi falls back to the CPU without a GPU)
+        write_manifest(out.path, dict(resolved, summary=summary), timings, sim.skipped, outputs=outputs)
     log(f"{status}: {sim.steps} steps, {exporter.frames} frames, {summary['ms_per_step']:.1f} ms/step, "
         f"{summary['pushed_out_particles']} particles moved by the push-out, "
         f"{summary['particles_inside_solids_at_end']} particles inside solids at the end -> {out.path}")

@@ -1,6 +1,7 @@
 """The ``validate`` command's human summary of a scene."""
 from taichi_tube.config.loading import load_scene
 from taichi_tube.config.schema import METHOD_KEYS
+from taichi_tube.config.resources import estimate, summary_line
 
 
 def _vec(v) -> str:
@@ -71,5 +72,6 @@ def validate(path, overrides: list[str] | None = None) -> str:
     every = s.output.checkpoint_every
     checkpoints = "" if every is None else f", a checkpoint every {every} frames (newest {s.output.checkpoint_keep} kept)"
     lines.append(f"  output: {s.output_directory} at {s.output.fps:g} fps, fields {fields}{checkpoints}")
+    lines.append(summary_line(estimate(s)))
     lines += [f"  warning: {w}" for w in s.warnings()]
     return "\n".join(lines)

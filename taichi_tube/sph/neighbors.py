@@ -20,8 +20,8 @@
 Lists are stored as fixed rows, ``neighbors[i, 0:num_neighbors[i]]``, contiguous per
 particle (i32; each row has one spare column, the write slot of the branchless append).
 A particle with more than ``max_neighbors`` neighbours makes :meth:`build` raise a
-ValueError naming the count needed. Positions must be finite (NaN is binned safely but
-gets no neighbours).
+:class:`NeighborOverflow` (a ValueError) naming the count needed; :meth:`NeighborGrid.crowded` says
+where. Positions must be finite (NaN is binned safely but gets no neighbours).
 
 Solvers sum over neighbours with :meth:`NeighborGrid.for_all_neighbors` and a small task
 function per physics term (see its docstring). :meth:`NeighborGrid.sort_order` gives the
@@ -33,11 +33,18 @@ import numpy as np
 import taichi as ti
 
 from taichi_tube import runtime
+from taichi_tube.config.resources import MAX_GRID_CELLS
 
 #: Cells per block of the blocked prefix sum (serial work: block size + number of blocks).
 _SCAN_BLOCK = 256
-#: Refuse grids with more cells than this (8 bytes per cell): the domain is too large for h.
-_MAX_CELLS = 1 << 27
+
+
+class NeighborOverflow(ValueError):
+    """Some particle has more neighbours than the lists hold: ``needed`` of ``capacity``."""
+
+    def __init__(self, needed: int, capacity: int, message: str):
+        super().__init__(message)
+        self.needed, self.capacity = needed, capacity
 
 
 @ti.data_oriented
@@ -80,10 +87,10 @@ class NeighborGrid:
         self.domain_max = tuple(hi.tolist())
         self.res = tuple(max(1, math.ceil((b - a) / self.h)) for a, b in zip(lo, hi))
         self.num_cells = self.res[0] * self.res[1] * self.res[2]
-        if self.num_cells > _MAX_CELLS:
+        if self.num_cells > MAX_GRID_CELLS:
             raise ValueError(f"domain_min/domain_max: the domain {lo.tolist()}..{hi.tolist()} holds "
                              f"{self.res} = {self.num_cells} cells of size support_radius={self.h}, more "
-                             f"than {_MAX_CELLS}; shrink the domain to the region the fluid can reach")
+                             f"than {MAX_GRID_CELLS}; shrink the domain to the region the fluid can reach")
         self.n_max = int(n_max)
         self.max_neighbors = int(max_neighbors)
         self._num_blocks = -(-self.num_cells // _SCAN_BLOCK)
@@ -119,11 +126,18 @@ class NeighborGrid:
         self._build(x, n)
         needed = int(self._overflow[None])
         if needed:
-            raise ValueError(f"NeighborGrid.build: a particle has {needed} neighbours within the support "
-                             f"radius h={self.h}, more than max_neighbors={self.max_neighbors}; construct "
-                             f"NeighborGrid with max_neighbors >= {needed} (some headroom helps), or, if the "
-                             f"fluid is not meant to be that compressed, look for a blow-up (too large a "
-                             f"time step, particles collapsing onto each other)")
+            raise NeighborOverflow(needed, self.max_neighbors,
+                                   f"NeighborGrid.build: a particle has {needed} neighbours within the support "
+                                   f"radius h={self.h}, more than max_neighbors={self.max_neighbors}; construct "
+                                   f"NeighborGrid with max_neighbors >= {needed} (some headroom helps), or, if the "
+                                   f"fluid is not meant to be that compressed, look for a blow-up (too large a "
+                                   f"time step, particles collapsing onto each other)")
+
+    def crowded(self, x, n: int):
+        """Positions (k, 3) of the particles whose neighbour list is full (after a
+        :class:`NeighborOverflow`: the compressed ones), from the first ``n`` of ``x``."""
+        full = self.num_neighbors.to_numpy()[:n] >= self.max_neighbors
+        return x.to_numpy()[:n][full]
 
     def sort_order(self):
         """The permutation sorting particles by cell: ``perm[k]`` is the old index of the
