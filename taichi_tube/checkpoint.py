@@ -45,7 +45,6 @@ thread count.
 """
 import json
 import os
-import re
 import tempfile
 import zipfile
 from pathlib import Path
@@ -53,10 +52,10 @@ from pathlib import Path
 import numpy as np
 import taichi as ti
 
-from taichi_tube.io.vtk import _FILE_MODE, TEMP_SUFFIX, package_versions
+from taichi_tube.io.vtk import _FILE_MODE, CHECKPOINT_NAME, TEMP_SUFFIX, package_versions
 
 FORMAT = 1
-NAME = re.compile(r"checkpoint_(\d{5})\.npz")
+
 _META = "meta"
 _NUMBER = (bool, int, float, np.bool_, np.number)
 
@@ -72,7 +71,7 @@ def path_for(directory, frame: int) -> Path:
 def listing(directory) -> list[Path]:
     """The checkpoints in ``directory``, oldest first (temp files of unfinished writes are not listed)."""
     directory = Path(directory)
-    found = [(int(m.group(1)), p) for p in directory.iterdir() if (m := NAME.fullmatch(p.name))] \
+    found = [(int(m.group(1)), p) for p in directory.iterdir() if (m := CHECKPOINT_NAME.fullmatch(p.name))] \
         if directory.is_dir() else []
     return [p for _, p in sorted(found)]
 

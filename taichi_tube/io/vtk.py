@@ -45,6 +45,9 @@ TEMP_SUFFIX = ".tmp"
 NAME_MAX = 255                        # bytes in one file name (Linux, macOS, Windows)
 # hidden temp files of _atomic_write ('.<name>.<random>.tmp'), left by a killed process
 TEMP_PATTERN = re.compile(r"\..+\.[^.]+%s" % re.escape(TEMP_SUFFIX))
+# checkpoints (taichi_tube/checkpoint.py): a run's own, listed in its manifest or not (a killed run has none);
+# a fresh run removes them so that a later resume cannot pick up an older run's state
+CHECKPOINT_NAME = re.compile(r"checkpoint_(\d{%d})\.npz" % FRAME_DIGITS)
 _SERIES_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 
 
@@ -255,13 +258,15 @@ class OutputDirectory:
         self.path = Path(path)
         self.overwrite = overwrite
         self.started = False
+        self.reopened = False                 # a resume: the series' files are the run's own (restore cuts them)
         self._series: list[_Series] = []      # in the order they were claimed: the scene's parts
 
     def previous_run_files(self) -> list[Path]:
         """The files the last run of ours here wrote, from its manifest ([] without one)."""
         if not self.path.is_dir():
             return []
-        temps = [p for p in self.path.iterdir() if p.is_file() and TEMP_PATTERN.fullmatch(p.name)]
+        temps = [p for p in self.path.iterdir()
+                 if p.is_file() and (TEMP_PATTERN.fullmatch(p.name) or CHECKPOINT_NAME.fullmatch(p.name))]
         try:
             outputs = json.loads((self.path / MANIFEST_NAME).read_text(encoding="utf-8"))["outputs"]
             names = [MANIFEST_NAME, outputs.get("scene"), outputs.get("rigid_bodies"), *outputs.get("checkpoints", [])]
@@ -327,7 +332,7 @@ class OutputDirectory:
         here; each series is cut back to its checkpoint's frames by :meth:`_Series.restore`."""
         if not self.path.is_dir():
             raise FileNotFoundError(f"{self.path}: not a directory; give the output directory of the run to resume")
-        self.started = True
+        self.started = self.reopened = True
         return self.path
 
     def _claim(self, writer: _Series) -> _Series:
@@ -339,7 +344,7 @@ class OutputDirectory:
         if writer.series_name in {w.series_name for w in self._series}:
             raise ValueError(f"series_name: {writer.series_name!r} is already used in {self.path}; "
                              f"give each series its own name")
-        taken = self.conflicts([writer.series_name], fixed=False)
+        taken = [] if self.reopened else self.conflicts([writer.series_name], fixed=False)
         if taken and not self.overwrite:
             raise OutputDirectoryError(f"{self.path} holds {taken[0].name}, which series {writer.series_name!r} "
                                        f"would overwrite; move it or choose another folder")
