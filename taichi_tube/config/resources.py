@@ -47,7 +47,9 @@ def mesh_grid_nodes(scene, solid) -> int:
     deforming mesh's over the run, a soft solid's: the domain) padded by its band and two spacings."""
     h = scene.support_radius
     spacing = solid.grid.spacing or 0.5 * h
-    margin = spacing if solid.grid.margin is None else solid.grid.margin
+    from taichi_tube.solids.mesh_set import default_margin
+    margin = (default_margin(getattr(solid, "boundary_values", "per_particle"), spacing)
+              if solid.grid.margin is None else solid.grid.margin)
     pad = h * (1.0 + 1.0 / scene.boundary.factor) + margin + 3.0 * spacing
     vertices = solid.load()[0]
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)

@@ -61,13 +61,13 @@ CACHE_VERSION = 3
 BOUNDARY_VALUES = ("per_particle", "grid")
 
 
-def default_margin(spec, spacing: float) -> float:
+def default_margin(boundary_values: str, spacing: float) -> float:
     """The band's margin beyond the reach of rho_B when the spec gives none.  Grid values (Hermite cells)
     need one spacing: a point within the reach has cell corners up to reach + sqrt(3) spacing away, and
     they must be band nodes.  Per-particle values need none: the exact search of a point within the reach
     starts from a corner of its cell that is in the band when band >= reach + spacing sqrt(3) / 2, and the
     band is reach + margin + spacing.  A narrower band is a cheaper refresh (fewer nodes per triangle)."""
-    return float(spacing) if spec.boundary_values == "grid" else 0.0
+    return float(spacing) if boundary_values == "grid" else 0.0
 
 
 @dataclass
@@ -138,7 +138,7 @@ class MeshSet:
                              f"needs the Tube Maps function to cache values")
         self.evaluate = evaluate
         self.spacings = [0.5 * h if s.spacing is None else float(s.spacing) for s in self.specs]
-        margins = [default_margin(s, sp) if s.margin is None else float(s.margin)
+        margins = [default_margin(s.boundary_values, sp) if s.margin is None else float(s.margin)
                    for s, sp in zip(self.specs, self.spacings)]
         # closest_feature finds the closest triangle within band - spacing sqrt(3)/2 > reach + margin
         self.bands = [self.reach + mg + sp for mg, sp in zip(margins, self.spacings)]
