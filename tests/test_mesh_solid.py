@@ -81,22 +81,22 @@ def test_per_particle_band_without_margin_answers_as_with_one(spheres):
     """The per-particle default band (no margin) gives every point within the reach of rho_B the same
     closest triangle, distance, curvature and value as a band one spacing wider."""
     vertices, faces = procedural_mesh("icosphere", radius=1.0, subdivisions=4)
-    narrow, wide = (MeshSet([MeshSpec("ball", vertices, faces, margin=margin, cache=False)], H, evaluate=ORDER2)
-                    for margin in (None, 0.5 * H))
-    assert wide.bands[0] - narrow.bands[0] == pytest.approx(0.5 * H)
-    for meshes in (narrow, wide):
-        meshes.refresh(0)
+    meshes = MeshSet([MeshSpec(name, vertices, faces, margin=margin, cache=False)
+                      for name, margin in (("default", None), ("wider", 0.5 * H))], H, evaluate=ORDER2)
+    assert meshes.bands[1] - meshes.bands[0] == pytest.approx(0.5 * H)
+    for m in range(2):
+        meshes.refresh(m)
     rng = np.random.default_rng(5)
-    d = rng.uniform(-0.3, 1.0, 400) * narrow.reach                 # both sides of the surface, up to the reach
+    d = rng.uniform(-0.3, 1.0, 400) * meshes.reach                 # both sides of the surface, up to the reach
     points = directions(400, seed=8) * (1.0 + d)[:, None]
-    a, b = probe(narrow, 0, points), probe(wide, 0, points)
+    a, b = probe(meshes, 0, points), probe(meshes, 1, points)
     assert np.all(a["tri"] >= 0)
     # the same closest point (its triangle may differ where two tie: a point closest to a shared edge)
     assert np.max(np.abs(a["closest"] - b["closest"])) < 1e-12
     assert np.mean(a["tri"] == b["tri"]) > 0.9
     for key in ("phi", "H", "K", "rho"):
         assert np.max(np.abs(a[key] - b[key])) < 1e-10, key
-    assert narrow.sdf.band_list(0).size < 0.85 * wide.sdf.band_list(0).size     # the point: fewer band nodes
+    assert meshes.sdf.band_list(0).size < 0.85 * meshes.sdf.band_list(1).size   # the point: fewer band nodes
 
 
 def test_smooth_distance_matches_the_true_sphere(spheres):
