@@ -1,5 +1,5 @@
-"""Command line: ``taichi-tube run|validate scene.yaml``, ``taichi-tube resume OUTPUT_DIR`` (same as
-``python -m taichi_tube``)."""
+"""Command line: ``taichi-tube run|validate scene.yaml``, ``taichi-tube resume|surface|preview OUTPUT_DIR``
+(same as ``python -m taichi_tube``)."""
 import argparse
 import math
 import sys
@@ -32,13 +32,41 @@ def _parser():
     check = sub.add_parser("validate", help="check a scene without running it")
     check.add_argument("scene")
     check.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE")
+    _surface_parser(sub)
+    _preview_parser(sub)
     return ap
+
+
+def _surface_parser(sub):
+    surf = sub.add_parser("surface", help="fluid surface meshes of a finished run with splashsurf (the [surface] "
+                                          "extra): series fluid_surface, also in scene.pvd")
+    surf.add_argument("directory", help="the run's output directory")
+    surf.add_argument("--every", type=int, help="every k-th fluid frame (default: output.surface.every or 1)")
+    surf.add_argument("--smoothing-length", type=float, help="m (default 2 particle radii)")
+    surf.add_argument("--cube-size", type=float, help="m, marching-cubes cell (default 0.5 particle radii)")
+    surf.add_argument("--iso-surface-threshold", type=float, help="colour-field level (default 0.6)")
+    surf.add_argument("--smoothing-iterations", type=int, help="weighted Laplacian passes (default 25)")
+
+
+def _preview_parser(sub):
+    look = sub.add_parser("preview", help="PNG frames and a GIF/MP4 of a finished run (matplotlib, headless), "
+                                          "in OUTPUT_DIR/preview/")
+    look.add_argument("directory", help="the run's output directory")
+    look.add_argument("--color", default="speed", help="colour particles by speed (default) or density")
+    look.add_argument("--axis", default="z", help="look along x, y or z (default z)")
+    look.add_argument("--slice", type=float, dest="slice_at", metavar="VALUE",
+                      help="show the slice axis = VALUE (one particle radius either side) instead of a projection")
+    look.add_argument("--every", type=int, default=1, help="every k-th frame (default 1)")
+    look.add_argument("--movie", default="gif", help="gif (default), mp4 (needs ffmpeg) or none")
+    look.add_argument("--fps", type=float, default=10.0, help="movie frames per second (default 10)")
 
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     if args.command == "resume":
         return _resume(args)
+    if args.command in ("surface", "preview"):
+        return _post(args)
     overrides = list(args.set)
     try:
         if args.command == "validate":
@@ -85,6 +113,22 @@ def _resume(args) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 1
     return 130 if result.status == "interrupted" else 0
+
+
+def _post(args) -> int:
+    """``surface`` and ``preview``: passes over a finished run's folder."""
+    from taichi_tube.post.preview import PreviewError, preview
+    from taichi_tube.post.surface import SurfaceError, reconstruct_output
+    try:
+        if args.command == "surface":
+            keys = ("every", "smoothing_length", "cube_size", "iso_surface_threshold", "smoothing_iterations")
+            reconstruct_output(args.directory, {k: getattr(args, k) for k in keys})
+        else:
+            preview(args.directory, args.color, args.axis, args.slice_at, args.every, args.movie, args.fps)
+    except (SurfaceError, PreviewError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
 
 
 if __name__ == "__main__":

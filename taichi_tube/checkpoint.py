@@ -225,14 +225,13 @@ def scatter(sim, meta: dict, arrays: dict) -> None:
 # ----------------------------------------------------------------------------- the run's output
 
 def _exporter_state(exporter) -> dict:
-    series = [exporter.fluid] + exporter.solids + exporter.tets
     return {"frames": exporter.frames,
-            "series": {w.series_name: [[t, name] for t, name in w.frames] for w in series},
+            "series": {w.series_name: [[t, name] for t, name in w.frames] for w in exporter.series},
             "csv_rows": exporter.bodies.rows if exporter.bodies is not None else None}
 
 
 def _restore_exporter(exporter, state: dict) -> None:
-    for w in [exporter.fluid] + exporter.solids + exporter.tets:
+    for w in exporter.series:
         frames = state["series"].get(w.series_name)
         if frames is None:
             raise CheckpointError(f"series {w.series_name!r}: not in the checkpoint; it belongs to another scene")

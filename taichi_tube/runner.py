@@ -3,10 +3,11 @@
 Outputs in ``outputs/<scene>/`` (or ``--out``): ``fluid.pvd`` + ``fluid_NNNNN.vtu`` (particles),
 ``solid_<name>.pvd`` + frames (surfaces with point data ``velocity`` and, on meshes, ``fluid_force``;
 every frame for a solid that moves or deforms, one for a static solid; a soft solid's also with
-``displacement`` from rest), with ``output.tets``: ``tets_<name>.pvd`` + frames (a soft solid's tet
+``displacement`` from rest), with ``output.surface``: ``fluid_surface.pvd`` + frames (splashsurf
+meshes of the fluid after every k-th frame, taichi_tube/post/surface.py), with ``output.tets``: ``tets_<name>.pvd`` + frames (a soft solid's tet
 mesh with point data ``displacement`` and ``velocity``), ``scene.pvd`` (all series in
 one collection), ``rigid_bodies.csv`` (with dynamic solids: per frame and body, solids/rigid.py
-CSV_COLUMNS), ``manifest.json`` (resolved config, versions, phase timings, what was skipped, the
+CSV_COLUMNS), ``report.png`` (post/report.py; unless ``output.report: false``), ``manifest.json`` (resolved config, versions, phase timings, what was skipped, the
 run's summary with its leak counts, status, the files written), with ``output.checkpoint_every``:
 ``checkpoint_NNNNN.npz`` (the whole state after frame NNNNN, for :func:`resume`: taichi_tube/checkpoint.py).
 Nothing is written before the scene has validated and the solver is built; the output folder is
@@ -23,7 +24,8 @@ from taichi_tube import runtime
 from taichi_tube.checkpoint import CheckpointError, Checkpoints, latest
 from taichi_tube.io.table import CsvTable
 from taichi_tube.config import ConfigError
-from taichi_tube.io.vtk import RIGID_BODIES_CSV, OutputDirectory, OutputDirectoryError, write_manifest
+from taichi_tube.io.vtk import REPORT_PNG, RIGID_BODIES_CSV, OutputDirectory, OutputDirectoryError, write_manifest
+from taichi_tube.post import surface as surfaces
 from taichi_tube.sim import Simulation
 from taichi_tube.solids.rigid import CSV_COLUMNS
 
@@ -55,7 +57,15 @@ class _Exporter:
         soft = sim.parts.soft
         self.tets = ([out.mesh_series(f"tets_{name}", cell_type="tetra") for name in soft.names]
                      if cfg.tets and soft is not None else [])
+        self.surface = (surfaces.SurfaceSeries(out.mesh_series(surfaces.SERIES), cfg.surface,
+                                               sim.scene.simulation.particle_radius, sim.scene.fluid.density0)
+                        if cfg.surface is not None else None)
         self.frames = 0
+
+    @property
+    def series(self) -> list:
+        """Every series this exporter writes (a checkpoint saves and restores their frames)."""
+        return [self.fluid] + self.solids + self.tets + ([self.surface.writer] if self.surface is not None else [])
 
     def write(self):
         sim = self.sim
@@ -74,6 +84,15 @@ class _Exporter:
                                                              "velocity": bodies.velocities(b)})
         self.out.write_scene()
         self.frames += 1
+
+    def surface_due(self) -> bool:
+        return self.surface is not None and self.surface.due(self.frames - 1)
+
+    def write_surface(self):
+        """The fluid surface at the frame just written."""
+        data = self.sim.particles.to_numpy(["x", "v"])
+        self.surface.write(self.sim.time, data["x"], data["v"])
+        self.out.write_scene()
 
     def _write_solids(self):
         """Every solid that moves or deforms, and the others in the first frame only."""
@@ -96,7 +115,14 @@ def series_names(scene) -> list[str]:
     """The series a run of ``scene`` writes (the _Exporter's), to check the output folder before building."""
     cfg = scene.output
     return (["fluid"] + ([f"solid_{s.name}" for s in scene.solids] if cfg.write_solids else [])
-            + ([f"tets_{s.name}" for s in scene.solids if s.shape == "soft"] if cfg.tets else []))
+            + ([f"tets_{s.name}" for s in scene.solids if s.shape == "soft"] if cfg.tets else [])
+            + ([surfaces.SERIES] if cfg.surface is not None else []))
+
+
+def _export(sim, exporter) -> None:
+    sim._phase("export", exporter.write)
+    if exporter.surface_due():
+        sim._phase("surface", exporter.write_surface)
 
 
 def _prepare_output(scene, out: OutputDirectory, out_dir, start: bool) -> None:
@@ -119,6 +145,11 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
     out = OutputDirectory(out_dir or scene.output_directory, overwrite=overwrite)
     if resume_from is None:                              # a resumed run's folder holds its own frames
         _prepare_output(scene, out, out_dir, start=False)
+    if scene.output.surface is not None:
+        try:
+            surfaces.splashsurf()
+        except surfaces.SurfaceError as err:
+            raise ConfigError(scene.source, [("output.surface", str(err))]) from None
     runtime.init(arch=sim_cfg.arch, precision=sim_cfg.precision)
     t_build = time.perf_counter()
     sim = Simulation(scene, relax=resume_from is None)
@@ -148,7 +179,7 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
     try:
         while (sim.time < end - 1e-12) if steps is None else (sim.steps < steps):
             if sim.time >= next_frame - 1e-12:
-                sim._phase("export", exporter.write)
+                _export(sim, exporter)
                 next_frame += frame_dt
                 if checkpoints is not None and checkpoints.due(exporter.frames - 1):
                     sim._phase("checkpoint", checkpoints.write, sim, exporter, next_frame, stop)
@@ -159,7 +190,7 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
                 elapsed = time.perf_counter() - wall
                 bar.set_postfix_str(f"t={sim.time:.3f}s steps/s={sim.steps / max(elapsed, 1e-9):.1f} "
                                     f"particles={sim.particles.num_active}", refresh=False)
-        sim._phase("export", exporter.write)
+        _export(sim, exporter)
     except KeyboardInterrupt:
         status = "interrupted"
         log("interrupted: the frames written so far are complete")
@@ -177,7 +208,11 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
             summary["resumed_from"] = {"checkpoint": resume_from.path.name, "time": resume_from.time,
                                        "steps": first_step}
         timings = {name: round(seconds, 6) for name, seconds in sorted(sim.timings.items())}
+        if exporter.surface is not None:
+            summary["surface"] = exporter.surface.summary(surfaces.step_ms(sim.timings, sim.steps - first_step))
         outputs = out.listing()
+        if scene.output.report and _report(scene, out.path, sim, summary, log):
+            outputs["report"] = REPORT_PNG
         if exporter.bodies is not None:
             outputs["rigid_bodies"] = RIGID_BODIES_CSV
         if checkpoints is not None:
@@ -191,6 +226,8 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
     if sim.parts.deforming is not None:
         for line in sim.parts.deforming.log_lines():
             log(line)
+    if exporter.surface is not None:
+        log(surfaces.summary_line(summary["surface"], out.path / surfaces.SERIES))
     return RunResult(out.path, exporter.frames, status, summary, sim)
 
 
@@ -208,6 +245,19 @@ def resume(directory, end_time=None, progress=True, log=print) -> RunResult:
     log(f"resuming from {ckpt.path.name}: frame {ckpt.meta['frame']}, t = {ckpt.time:.6g} s, step {ckpt.meta['steps']}")
     return run(ckpt.scene(), out_dir=directory, end_time=stop.get("end_time"), steps=stop.get("steps"),
                progress=progress, log=log, resume_from=ckpt)
+
+
+def _report(scene, directory, sim, summary, log) -> bool:
+    """report.png (post/report.py); a plotting failure is logged, never the run's failure (its frames and
+    manifest are complete)."""
+    from taichi_tube.post.report import write_report
+    try:
+        write_report(directory, sim.history.columns(), dict(sim.timings), summary,
+                     scene.simulation.solver.max_error, scene.name)
+    except Exception as err:                 # noqa: BLE001 - any matplotlib failure
+        log(f"warning: {REPORT_PNG} not written ({type(err).__name__}: {err})")
+        return False
+    return True
 
 
 def _progress(enabled, total, by_steps):

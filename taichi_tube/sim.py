@@ -31,6 +31,7 @@ from collections import defaultdict
 
 from taichi_tube import scene as scene_builder
 from taichi_tube.config.resources import REST_NEIGHBORS
+from taichi_tube.history import StepHistory
 from taichi_tube.sph.integrate import Integrator
 from taichi_tube.sph.neighbors import NeighborOverflow
 
@@ -60,6 +61,7 @@ class Simulation:
         self.counters = defaultdict(int)
         self.max_speed = 0.0
         self.skipped = list(self.parts.skipped)
+        self.history = StepHistory()   # per step (history.py); a resumed run's starts at the resume
         self._sort_every = scene.simulation.sort_every
         if relax:             # False: a checkpoint's state replaces the initial one (taichi_tube/checkpoint.py)
             self.relax(scene.simulation.relax_steps)
@@ -142,11 +144,15 @@ class Simulation:
 
     def step(self) -> float:
         """Advance by one time step; returns the step size used."""
+        start = time.perf_counter()
         dt = self.dt
         speed = self._one_step(dt)
         self.max_speed = speed
         self.last_dt = dt
         self.dt = self._next_dt(speed)
+        solver = self.parts.solver
+        self.history.append(self.time, dt, solver.last_iterations, solver.last_iterations_v, speed,
+                            100.0 * solver.density_error(), 1e3 * (time.perf_counter() - start))
         return dt
 
     def _one_step(self, dt, bodies_held=False):

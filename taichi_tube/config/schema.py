@@ -11,6 +11,7 @@ from pydantic import Field, PrivateAttr, model_validator
 from taichi_tube.config.base import ZERO3, ConfigModel, Name, Vec3, cross_field_error
 from taichi_tube.config.mesh import MeshSolidConfig
 from taichi_tube.config.soft import SoftSolidConfig
+from taichi_tube.config.surface import SurfaceConfig
 from taichi_tube.config.solids import (BoxSolidConfig, CapsuleSolidConfig, CylinderSolidConfig, PlaneSolidConfig,
                                        SphereSolidConfig, TorusSolidConfig)
 
@@ -181,6 +182,8 @@ class OutputConfig(ConfigModel):
     # state, for `taichi-tube resume`); None: none. The newest checkpoint_keep are kept.
     checkpoint_every: Optional[int] = Field(None, ge=1)
     checkpoint_keep: int = Field(1, ge=1)
+    surface: Optional[SurfaceConfig] = None   # fluid surface meshes (config/surface.py); None: none
+    report: bool = True                       # report.png beside the manifest (post/report.py)
 
     @model_validator(mode="after")
     def _unique(self):

@@ -7,6 +7,7 @@ Files a run writes into its directory ``outputs/<scene>/``::
     scene.pvd                every series in one collection, one part (block) each
     manifest.json            resolved config, timings, what was skipped, package versions, outputs
     rigid_bodies.csv         per frame, every dynamic body's state and fluid load (io/table.py)
+    report.png               the run at a glance (post/report.py)
     checkpoint_NNNNN.npz     with output.checkpoint_every: the whole state after frame NNNNN (checkpoint.py)
 
 Every file is written atomically: to a hidden temp file in the same directory, then
@@ -40,6 +41,7 @@ import numpy as np
 MANIFEST_NAME = "manifest.json"
 SCENE_PVD = "scene.pvd"
 RIGID_BODIES_CSV = "rigid_bodies.csv"
+REPORT_PNG = "report.png"
 FRAME_DIGITS = 5
 TEMP_SUFFIX = ".tmp"
 NAME_MAX = 255                        # bytes in one file name (Linux, macOS, Windows)
@@ -231,6 +233,37 @@ def write_manifest(directory, resolved_config: dict, timings: dict, skipped, ver
     return path
 
 
+def update_manifest(directory, update) -> Path:
+    """Rewrite ``directory``'s manifest.json (atomically) with ``update(doc)`` applied to it in place (a later
+    pass over a run's output, e.g. ``taichi-tube surface``, listing its files and numbers)."""
+    path = Path(directory) / MANIFEST_NAME
+    doc = json.loads(path.read_text(encoding="utf-8"))
+    update(doc)
+    _atomic_write_text(path, json.dumps(doc, indent=2, allow_nan=False, default=_json_default) + "\n")
+    return path
+
+
+def read_pvd(path) -> list[tuple[float, str]]:
+    """The (time, file name) entries of a series' ``.pvd`` (as :func:`_pvd_text` writes them)."""
+    root = ET.parse(path).getroot()
+    return [(float(d.get("timestep")), d.get("file")) for d in root.iter("DataSet")]
+
+
+def write_scene_pvd(directory, series: dict[str, list[tuple[float, str]]]) -> Path:
+    """``scene.pvd`` (atomically) over ``series`` (name -> its (time, file) frames, in part order): at every
+    time any series has a frame, each series' latest frame at or before it (see OutputDirectory.write_scene)."""
+    times = {name: [t for t, _ in frames] for name, frames in series.items()}
+    entries = []
+    for time in sorted({t for ts in times.values() for t in ts}):
+        for part, (name, frames) in enumerate(series.items()):
+            k = bisect.bisect_right(times[name], time) - 1
+            if k >= 0:
+                entries.append((time, part, name, frames[k][1]))
+    path = Path(directory) / SCENE_PVD
+    _atomic_write_text(path, _collection_text(entries))
+    return path
+
+
 # ----------------------------------------------------------------------------- directory
 
 class OutputDirectoryError(Exception):
@@ -269,7 +302,8 @@ class OutputDirectory:
                  if p.is_file() and (TEMP_PATTERN.fullmatch(p.name) or CHECKPOINT_NAME.fullmatch(p.name))]
         try:
             outputs = json.loads((self.path / MANIFEST_NAME).read_text(encoding="utf-8"))["outputs"]
-            names = [MANIFEST_NAME, outputs.get("scene"), outputs.get("rigid_bodies"), *outputs.get("checkpoints", [])]
+            names = [MANIFEST_NAME, outputs.get("scene"), outputs.get("rigid_bodies"), outputs.get("report"),
+                     *outputs.get("checkpoints", [])]
             for name, series in outputs["series"].items():
                 names += [series["pvd"]] + [f"{name}_{k:0{FRAME_DIGITS}d}.vtu" for k in range(int(series["frames"]))]
         except (OSError, ValueError, KeyError, TypeError, AttributeError):
@@ -279,12 +313,12 @@ class OutputDirectory:
 
     def conflicts(self, series_names, fixed: bool = True) -> list[Path]:
         """Files here, not a previous run's, named like one a run with ``series_names`` writes (with
-        ``fixed``: or like scene.pvd, rigid_bodies.csv, manifest.json)."""
+        ``fixed``: or like scene.pvd, rigid_bodies.csv, report.png, manifest.json)."""
         if not self.path.is_dir():
             return []
         ours = set(self.previous_run_files())
         patterns = [_series_pattern(n) for n in series_names]
-        fixed = {SCENE_PVD, RIGID_BODIES_CSV, MANIFEST_NAME} if fixed else set()
+        fixed = {SCENE_PVD, RIGID_BODIES_CSV, REPORT_PNG, MANIFEST_NAME} if fixed else set()
         return sorted(p for p in self.path.iterdir() if p not in ours and p.is_file()
                       and (p.name in fixed or any(r.fullmatch(p.name) for r in patterns)))
 
@@ -367,16 +401,7 @@ class OutputDirectory:
         every time any series has a frame, each with its latest frame at or before that time.
         ParaView's PVD reader shows at time t only the entries listed with timestep t, so a static
         solid's single frame is listed at every time."""
-        series_times = [[t for t, _ in w.frames] for w in self._series]
-        entries = []
-        for time in sorted({t for ts in series_times for t in ts}):
-            for part, (w, ts) in enumerate(zip(self._series, series_times)):
-                k = bisect.bisect_right(ts, time) - 1
-                if k >= 0:
-                    entries.append((time, part, w.series_name, w.frames[k][1]))
-        path = self.path / SCENE_PVD
-        _atomic_write_text(path, _collection_text(entries))
-        return path
+        return write_scene_pvd(self.path, {w.series_name: w.frames for w in self._series})
 
     def listing(self) -> dict:
         """The files written so far: ``scene`` (scene.pvd, or None before :meth:`write_scene`) and

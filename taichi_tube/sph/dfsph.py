@@ -155,6 +155,12 @@ class DFSPH:
                                              self.cfg.max_error * 0.01, self.cfg.max_iterations, MIN_ITERATIONS)
         return self.last_iterations
 
+    def density_error(self) -> float:
+        """The density solve's mean predicted compression (rho_hat* - 1, relative to rho0) at its last prediction,
+        read after solve_density (sim.step does): below max_error once it converged; before its last correction
+        if it ran out of iterations."""
+        return self.error_sum[None] / max(self.p.num_active, 1)
+
     # ------------------------------------------------------------------ divergence solver
     @ti.kernel
     def _predict_divergence(self, dt: float):
