@@ -249,7 +249,8 @@ def test_manifest_has_the_summary_leak_counts_and_outputs(result):
         "scene": "scene.pvd",
         "series": {"fluid": {"pvd": "fluid.pvd", "frames": 4}, "solid_tank": {"pvd": "solid_tank.pvd", "frames": 1},
                    "solid_ball": {"pvd": "solid_ball.pvd", "frames": 4},
-                   "solid_paddle": {"pvd": "solid_paddle.pvd", "frames": 4}}}
+                   "solid_paddle": {"pvd": "solid_paddle.pvd", "frames": 4}},
+        "report": "report.png"}
     assert (f"{pushed} particles moved by the push-out, {inside} particles inside "
             f"solids at the end") in result.log[-1]
     # the rotating ball is rigid in its body frame: built once, never rebuilt (and the log says so)

@@ -72,12 +72,24 @@ def _slice_segments(points, triangles, axis: int, value: float, plane: tuple[int
     return ends[:, :, list(plane)]
 
 
-def _hull(points2d: np.ndarray) -> np.ndarray | None:
+def _hull(points2d: np.ndarray) -> np.ndarray:
+    """(S, 2, 2) segments of the convex hull of ``points2d`` (none for fewer than 3 points or all on a line)."""
     try:
         hull = ConvexHull(points2d)
-    except (QhullError, ValueError):           # fewer than 3 points, or all on a line
-        return None
-    return points2d[np.append(hull.vertices, hull.vertices[0])]
+    except (QhullError, ValueError):
+        return np.zeros((0, 2, 2))
+    return points2d[hull.simplices]
+
+
+def _outlines(meshes, view: int, slice_at: float | None, plane: tuple[int, int]) -> list[np.ndarray]:
+    """Per triangle mesh, its outline's segments in the picture: the projection's hull or the slice's cut."""
+    out = []
+    for mesh in meshes:
+        tris = mesh.cells_dict.get("triangle")
+        if tris is not None:
+            out.append(_hull(mesh.points[:, list(plane)]) if slice_at is None
+                       else _slice_segments(mesh.points, tris, view, slice_at, plane))
+    return out
 
 
 class _Run:
@@ -163,6 +175,18 @@ def preview(directory, color: str = "speed", axis: str = "z", slice_at: float | 
     canvas = FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     fig.colorbar(ScalarMappable(norm, cmap), ax=ax, label=COLORS[color][1])
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel(f"{AXES[plane[0]]} [m]")
+    ax.set_ylabel(f"{AXES[plane[1]]} [m]")
+    title = ax.set_title(" ", fontsize="medium")
+    canvas.draw()                            # lay out once: limits and labels stay, so the layout does too
+    fig.set_layout_engine("none")
+    diameter_pt = 2 * run.radius * ax.get_window_extent().width / max(hi[0] - lo[0], 1e-12) * 72.0 / DPI
+    dots = ax.scatter(np.zeros(0), np.zeros(0), c=np.zeros(0), s=max(diameter_pt, 0.7) ** 2, cmap=cmap, norm=norm,
+                      linewidths=0, marker="o")
+    outlines = []
     out = directory / "preview"
     out.mkdir(exist_ok=True)
     for old in out.glob("frame_*.png"):               # an earlier preview's frames
@@ -179,35 +203,20 @@ def preview(directory, color: str = "speed", axis: str = "z", slice_at: float | 
             order = np.argsort(x[:, view])                # far to near: the nearer drawn last, on top
         else:
             order = np.flatnonzero(np.abs(x[:, view] - slice_at) <= run.radius)
-        ax.cla()
-        ax.set_xlim(lo[0], hi[0])
-        ax.set_ylim(lo[1], hi[1])
-        ax.set_aspect("equal")
-        ax.set_xlabel(f"{AXES[plane[0]]} [m]")
-        ax.set_ylabel(f"{AXES[plane[1]]} [m]")
-        width_px = ax.get_window_extent().width
-        diameter_pt = 2 * run.radius * width_px / max(hi[0] - lo[0], 1e-12) * 72.0 / DPI
-        ax.scatter(x[order, plane[0]], x[order, plane[1]], c=c[order], s=max(diameter_pt, 0.7) ** 2, cmap=cmap,
-                   norm=norm, linewidths=0, marker="o")
-        for mesh in run.solid_meshes(t):
-            tris = mesh.cells_dict.get("triangle")
-            if tris is None:
-                continue
-            if slice_at is None:
-                outline = _hull(mesh.points[:, list(plane)])
-                if outline is not None:
-                    ax.plot(outline[:, 0], outline[:, 1], color="k", lw=1.0)
-            else:
-                ax.add_collection(LineCollection(_slice_segments(mesh.points, tris, view, slice_at, plane),
-                                                 colors="k", linewidths=1.0))
-        ax.set_title(f"{run.name}: t = {t:.3f} s, {len(order)} particles, {where}", fontsize="medium")
+        dots.set_offsets(x[order][:, list(plane)])
+        dots.set_array(c[order])
+        for artist in outlines:
+            artist.remove()
+        outlines = [ax.add_collection(LineCollection(segments, colors="k", linewidths=1.0))
+                    for segments in _outlines(run.solid_meshes(t), view, slice_at, plane)]
+        title.set_text(f"{run.name}: t = {t:.3f} s, {len(order)} particles, {where}")
         canvas.draw()
         image = Image.fromarray(np.asarray(canvas.buffer_rgba())).convert("RGB")
         path = out / f"frame_{k:05d}.png"
         image.save(path)
         written.append(path)
         if movie == "gif":
-            gif_frames.append(image.quantize(colors=255))
+            gif_frames.append(image.quantize(colors=255, method=Image.Quantize.FASTOCTREE))
         elif writer is not None:
             writer.grab_frame()
     if writer is not None:

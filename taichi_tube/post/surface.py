@@ -117,6 +117,8 @@ def reconstruct_output(directory, overrides: dict | None = None, log=print) -> d
         raise SurfaceError(f"{directory}: not the output folder of a finished run (its {MANIFEST_NAME} or fluid.pvd "
                            f"cannot be read: {type(e).__name__}: {e}); give the folder a run wrote") from None
     cfg = surface_config(config["output"].get("surface"), overrides or {})
+    surfaces = SurfaceSeries(MeshSeriesWriter(directory, SERIES), cfg, config["simulation"]["particle_radius"],
+                             config["fluid"]["density0"])
     out = OutputDirectory(directory)
     foreign = out.conflicts([SERIES], fixed=False)
     if foreign:
@@ -125,8 +127,6 @@ def reconstruct_output(directory, overrides: dict | None = None, log=print) -> d
     for p in out.previous_run_files():            # the run's own earlier surfaces
         if p.name.startswith(SERIES + "_") or p.name == SERIES + ".pvd":
             p.unlink()
-    surfaces = SurfaceSeries(MeshSeriesWriter(directory, SERIES), cfg, config["simulation"]["particle_radius"],
-                             config["fluid"]["density0"])
     due = [(t, name) for k, (t, name) in enumerate(fluid) if surfaces.due(k)]
     for t, name in due:
         frame = meshio.read(directory / name)
