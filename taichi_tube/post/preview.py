@@ -7,7 +7,8 @@ vertices) or as a slice (``--slice VALUE``: the particles within one particle ra
 axis = VALUE, and the solids' cuts by that plane, their triangles' crossing segments). The picture's
 vertical axis is the one gravity runs along (the run's ``simulation.gravity``), unless that is the axis
 looked along (then a top view). The colour range is fixed over the frames (speed: 0 to the largest;
-density: the 1st to 99th percentile of all frames), so the frames compare.
+density: the 1st to 99th percentile of all frames, leaving out the zeros of a frame written before the first
+step), so the frames compare.
 
 Writes ``OUTPUT_DIR/preview/frame_NNNNN.png`` and ``preview.gif`` (Pillow, which matplotlib brings) or
 ``preview.mp4`` (matplotlib's ffmpeg writer, where an ffmpeg binary is on the PATH), or PNG frames only.
@@ -160,6 +161,8 @@ def preview(directory, color: str = "speed", axis: str = "z", slice_at: float | 
         keep = slice(None) if slice_at is None else np.abs(frame.points[:, view] - slice_at) <= run.radius
         firsts.append(frame.points[keep])
         c = _colour(frame, color)[keep]
+        if color == "density":
+            c = c[c > 0]              # a frame written before the first step has no density yet (all 0)
         if len(c):
             ranges.append((0.0, c.max()) if color == "speed" else tuple(np.percentile(c, [1, 99])))
     lo, hi = _limits(run, firsts, plane, 2 * run.radius)
@@ -174,7 +177,8 @@ def preview(directory, color: str = "speed", axis: str = "z", slice_at: float | 
     fig = Figure(figsize=SIZE_INCHES, dpi=DPI, layout="constrained")
     canvas = FigureCanvasAgg(fig)
     ax = fig.add_subplot()
-    fig.colorbar(ScalarMappable(norm, cmap), ax=ax, label=COLORS[color][1])
+    # the colour bar beside the axes' box as the equal aspect leaves it (an inset), not the figure's full height
+    fig.colorbar(ScalarMappable(norm, cmap), cax=ax.inset_axes([1.03, 0.0, 0.03, 1.0]), label=COLORS[color][1])
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal")
