@@ -1,6 +1,6 @@
 """The step loop: a fixed phase order, a timer per phase, and the run (export, manifest, progress).
 
-One step (DESIGN.md "The data that flows through one step"):
+One step (docs/conventions.md, "One step, in order"):
   solids     prescribed motion -> poses (skipped when every solid is static)
   geometry   deforming meshes: vertices and velocities at the step's time, grids refreshed
              (solids/deforming_meshes.py; skipped when no solid deforms)
@@ -20,7 +20,7 @@ One step (DESIGN.md "The data that flows through one step"):
   advect     x += dt v, push particles found inside a solid back out
   check      max speed (CFL step size for the next step, the bodies' surfaces, the deforming
              meshes' and the soft bodies' vertices included) and non-finite values
-The bodies' integration (rigid and soft) is the "solids advance" of DESIGN.md's order, done at the end of the step
+The bodies' integration (rigid and soft), the house plan's first phase ("solids advance"), is done at the end of the step
 that measured their load instead of the start of the next: the same arithmetic (the fluid sees the
 bodies where last step's force moved them), with fluid and bodies at one time between steps, for
 the frames and the trajectory CSV. Without dynamic solids the forces on solids are summed only on

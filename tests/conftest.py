@@ -1,4 +1,4 @@
-"""Taichi is initialised once per test session (DESIGN.md: ti.init once per process)."""
+"""Taichi is initialised once per test session (ti.init once per process: taichi_tube/runtime.py)."""
 import pytest
 
 from taichi_tube import runtime

@@ -5,7 +5,7 @@ Run:  python tools/derive_tube.py            # rewrites taichi_tube/boundary/tub
 
 Derivation (our own; the printed Appendix C is not a correct second-order expansion)
 ------------------------------------------------------------------------------------
-Units: h = 1 (rho_B is scale-free given kappa*h). Curvature in DESIGN.md's convention
+Units: h = 1 (rho_B is scale-free given kappa*h). Curvature in docs/conventions.md's convention
 (solid sphere seen from the fluid: H = +1/R), which is the paper's kappa with its sign flipped.
 
 1. Co-area (|grad Phi| = 1 in the tubular neighbourhood):

@@ -6,7 +6,7 @@ derived in tools/derive_tube.py (the derivation is in its docstring) and stored 
 rho_B is dimensionless (it is multiplied by rho0 where it enters the density), the plain integral
 with SPlisHSPlasH's gamma(s) = 1 - factor s / h (no 0.8 scale).
 
-Orders (all in DESIGN.md's curvature convention, solid sphere seen from the fluid: H = +1/R):
+Orders (all in docs/conventions.md's curvature convention, solid sphere seen from the fluid: H = +1/R):
   0        the "Planar" baseline of Supplement E (P0 only),
   1        + first-order curvature term,
   2        the full second-order expansion (default),

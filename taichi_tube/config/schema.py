@@ -22,7 +22,7 @@ from taichi_tube.config.solids import (BoxSolidConfig, CapsuleSolidConfig, Cylin
 # 0.8 rho0 while particles at a wall see the full wall contribution (1.12 rho0 at a face, 1.8 rho0
 # in a corner, measured) and a column at rest does not stay at rest.
 PARTICLE_VOLUME_FACTOR = 1.0
-SUPPORT_RADIUS_FACTOR = 4.0              # DESIGN.md: h = 4 r (cubic spline support radius)
+SUPPORT_RADIUS_FACTOR = 4.0              # docs/conventions.md: h = 4 r (cubic spline support radius)
 INSIDE_CHECK_SAMPLES = 5                 # lattice points per axis tested against a solid's SDF
 
 
@@ -141,7 +141,7 @@ class BoundaryConfig(ConfigModel):
     sample_spacing: float = Field(1.0, gt=0)
     stretch_ratio: float = Field(2.0, gt=1)
     curvature_threshold: float = Field(1.0, gt=0)     # drop orders > 0 where |kappa|_max h exceeds it
-    factor: float = Field(5.0, gt=0)                  # gamma(s) = 1 - factor s / h (DESIGN.md)
+    factor: float = Field(5.0, gt=0)                  # gamma(s) = 1 - factor s / h (docs/conventions.md)
     # Where gamma's ramp (width h/factor) sits, shifted into the solid by wall_offset * h/factor
     # (boundary/tube.py: shrunk_surface): 0 all in the fluid beyond the surface (SPlisHSPlasH 2.19: the solid
     # acts about 0.8 r larger, buoyancy +13 % at r = 7.5 mm, +44 % at R = 5 r); 0.8: buoyancy within 2 % at

@@ -14,7 +14,7 @@ the trace and determinant of its shape operator are the textbook graph formulas
     K    = (4 a c - b^2) / (1 + d^2 + e^2)^2,
 
 where H_up > 0 when the surface bends towards +w.  Curvature here is seen from the fluid
-(DESIGN.md), which lies on the side n points to: a solid sphere (outward n) bends *away*
+(docs/conventions.md), which lies on the side n points to: a solid sphere (outward n) bends *away*
 from n and must give H = +1/R, so H = -H_up (libigl negates its eigenvalues the same way).
 ``container=True`` (fluid inside) flips n, hence H; K does not change.
 

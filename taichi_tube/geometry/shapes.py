@@ -1,6 +1,6 @@
 """Analytic solids: exact signed distance Phi, normal, closest point and curvatures.
 
-Conventions (DESIGN.md): Phi > 0 in the fluid, n = grad Phi points from the solid into the
+Conventions (docs/conventions.md): Phi > 0 in the fluid, n = grad Phi points from the solid into the
 fluid, the closest surface point is x* = x - Phi n, and the mean / Gaussian curvature H, K
 are those of the surface at x*, seen from the fluid: with Phi an exact SDF, |grad Phi| = 1
 gives Hess(Phi) n = 0, and at the surface the two other eigenvalues of Hess(Phi) are the

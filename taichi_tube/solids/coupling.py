@@ -1,4 +1,4 @@
-"""The one place where fluid forces reach solids (DESIGN.md: "Solids, boundary, coupling").
+"""The one place where fluid forces reach solids (docs/conventions.md, "One step, in order").
 
 Over a step the fluid solver records, per particle, pressure_weight = sum of m kappa over every
 application of the boundary pressure; the boundary method keeps one contact per (particle,

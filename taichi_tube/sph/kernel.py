@@ -1,6 +1,6 @@
 """Cubic spline kernel W and its gradient, normalised as in SPlisHSPlasH.
 
-``h`` is the support radius (DESIGN.md: h = 4 * particle radius); sigma = 8 / (pi h^3).
+``h`` is the support radius (docs/conventions.md: h = 4 * particle radius); sigma = 8 / (pi h^3).
 Each Taichi function has a numpy twin with the same name and ``_np`` suffix, used by
 tests and reference integrations.
 """
