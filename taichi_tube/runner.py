@@ -4,12 +4,14 @@ Outputs in ``outputs/<scene>/`` (or ``--out``): ``fluid.pvd`` + ``fluid_NNNNN.vt
 ``solid_<name>.pvd`` + frames (surfaces with point data ``velocity`` and, on meshes, ``fluid_force``;
 every frame for a solid that moves or deforms, one for a static solid; a soft solid's also with
 ``displacement`` from rest), with ``output.surface``: ``fluid_surface.pvd`` + frames (splashsurf
-meshes of the fluid after every k-th frame, taichi_tube/post/surface.py), with ``output.tets``: ``tets_<name>.pvd`` + frames (a soft solid's tet
-mesh with point data ``displacement`` and ``velocity``), ``scene.pvd`` (all series in
-one collection), ``rigid_bodies.csv`` (with dynamic solids: per frame and body, solids/rigid.py
-CSV_COLUMNS), ``report.png`` (post/report.py; unless ``output.report: false``), ``manifest.json`` (resolved config, versions, phase timings, what was skipped, the
-run's summary with its leak counts, status, the files written), with ``output.checkpoint_every``:
-``checkpoint_NNNNN.npz`` (the whole state after frame NNNNN, for :func:`resume`: taichi_tube/checkpoint.py).
+meshes of the fluid after every k-th frame, taichi_tube/post/surface.py), with ``output.tets``:
+``tets_<name>.pvd`` + frames (a soft solid's tet mesh with point data ``displacement`` and
+``velocity``), ``scene.pvd`` (all series in one collection), ``rigid_bodies.csv`` (with dynamic
+solids: per frame and body, solids/rigid.py CSV_COLUMNS), ``report.png`` (post/report.py; unless
+``output.report: false``), ``manifest.json`` (resolved config, versions, phase timings, what was
+skipped, the run's summary with its leak counts, status, the files written), with
+``output.checkpoint_every``: ``checkpoint_NNNNN.npz`` (the whole state after frame NNNNN, for
+:func:`resume`: taichi_tube/checkpoint.py).
 Nothing is written before the scene has validated and the solver is built; the output folder is
 checked before building (io/vtk.py OutputDirectory: a previous run's files, listed in its manifest, are
 replaced; other files named like this run's only with ``overwrite``).

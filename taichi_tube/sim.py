@@ -20,8 +20,8 @@ One step (docs/conventions.md, "One step, in order"):
   advect     x += dt v, push particles found inside a solid back out
   check      max speed (CFL step size for the next step, the bodies' surfaces, the deforming
              meshes' and the soft bodies' vertices included) and non-finite values
-The bodies' integration (rigid and soft), the house plan's first phase ("solids advance"), is done at the end of the step
-that measured their load instead of the start of the next: the same arithmetic (the fluid sees the
+The bodies' integration (rigid and soft), the house plan's first phase ("solids advance"), is done at the end
+of the step that measured their load instead of the start of the next: the same arithmetic (the fluid sees the
 bodies where last step's force moved them), with fluid and bodies at one time between steps, for
 the frames and the trajectory CSV. Without dynamic solids the forces on solids are summed only on
 request (:meth:`Simulation.solid_forces`).
