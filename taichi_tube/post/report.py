@@ -27,9 +27,10 @@ def write_report(directory, history: dict[str, np.ndarray], timings: dict[str, f
     """Write ``directory/report.png`` (atomically) from a run's ``history`` (StepHistory.columns), phase
     ``timings`` (seconds over the run), ``summary`` (Simulation.summary plus the runner's keys) and the density
     solve's tolerance in percent."""
-    fig = Figure(figsize=SIZE_INCHES, dpi=DPI, layout="constrained")
+    fig = Figure(figsize=SIZE_INCHES, dpi=DPI)
     FigureCanvasAgg(fig)
-    axes = fig.subplots(3, 2)
+    # fixed margins (room for the phase names left of the bars): a constrained layout would double the drawing time
+    axes = fig.subplots(3, 2, gridspec_kw=dict(left=0.07, right=0.98, bottom=0.06, top=0.94, hspace=0.35, wspace=0.3))
     t = history["time"]
     steps = len(t)
     _curve(axes[0, 0], t, 1e3 * history["dt"], None, "step size [ms]")
