@@ -140,7 +140,7 @@ def test_surfaces_during_the_run_every_second_frame(result, manifest):
         assert mesh.point_data["normals"].shape == mesh.points.shape
         assert mesh.point_data["velocity"].shape == mesh.points.shape
     s = manifest["config"]["summary"]["surface"]
-    assert s["frames"] == 2 and s["ms_per_frame"] > 0 and s["cube_size"] == pytest.approx(0.5 * R)
+    assert s["frames"] == s["reconstructed"] == 2 and s["ms_per_frame"] > 0 and s["cube_size"] == pytest.approx(0.5 * R)
     assert any(line.startswith("surface: 2 frames") for line in result.log)
 
 

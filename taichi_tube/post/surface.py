@@ -8,7 +8,8 @@ Two ways in: during a run, ``output.surface: {every: k, ...}`` (runner.py, phase
 ``fluid.pvd`` lists and the run's particle radius and rest density from its manifest. Parameters:
 config/surface.py (lengths in metres, defaults from the particle radius). splashsurf takes the smoothing
 length and cube size in multiples of the particle radius: converted here, at one place. The manifest's
-``summary.surface`` records the frames, the seconds and ms per frame, the mean triangle count and the run's
+``summary.surface`` records the series' frames, those this process reconstructed (a resumed run redoes only
+the frames after its checkpoint), their seconds, ms per frame and mean triangle count and the run's
 ms per step without export (its phases' sum over its steps), the comparison the reconstruction's cost is
 judged by.
 """
@@ -56,8 +57,9 @@ class SurfaceSeries:
         self.writer, self.cfg = writer, cfg
         self.radius, self.rest_density = float(particle_radius), float(rest_density)
         self.smoothing_length, self.cube_size = cfg.lengths(self.radius)
-        self.seconds = 0.0
+        self.seconds = 0.0          # this process's reconstructions (a resumed run's series has earlier frames too)
         self.triangles = 0
+        self.reconstructed = 0
 
     def due(self, fluid_frame: int) -> bool:
         return fluid_frame % self.cfg.every == 0
@@ -82,12 +84,14 @@ class SurfaceSeries:
         vertices, triangles, data = self.mesh(x, velocity)
         self.seconds += time.perf_counter() - start
         self.triangles += len(triangles)
+        self.reconstructed += 1
         return self.writer.write_frame(t, vertices, triangles, data)
 
     def summary(self, ms_per_step: float) -> dict:
-        frames = len(self.writer.frames)
-        return {"frames": frames, "seconds": self.seconds, "ms_per_frame": 1e3 * self.seconds / max(frames, 1),
-                "mean_triangles": self.triangles / max(frames, 1), "step_ms": ms_per_step,
+        done = max(self.reconstructed, 1)
+        return {"frames": len(self.writer.frames), "reconstructed": self.reconstructed, "seconds": self.seconds,
+                "ms_per_frame": 1e3 * self.seconds / done, "mean_triangles": self.triangles / done,
+                "step_ms": ms_per_step,
                 "every": self.cfg.every, "smoothing_length": self.smoothing_length, "cube_size": self.cube_size,
                 "iso_surface_threshold": self.cfg.iso_surface_threshold,
                 "smoothing_iterations": self.cfg.smoothing_iterations}
@@ -146,6 +150,6 @@ def reconstruct_output(directory, overrides: dict | None = None, log=print) -> d
 
 
 def summary_line(summary: dict, where) -> str:
-    return (f"surface: {summary['frames']} frames, {summary['ms_per_frame']:.0f} ms per frame "
+    return (f"surface: {summary['reconstructed']} frames, {summary['ms_per_frame']:.0f} ms per frame "
             f"({summary['mean_triangles']:.0f} triangles on average) against {summary['step_ms']:.1f} ms per step "
             f"-> {where}.pvd")
