@@ -144,34 +144,40 @@ def test_box_container_is_six_inward_faces():
     inside = np.array([[0.3, 0.2, 0.1], [1.9, 0.9, 0.2]])
     # every face is a wall with the fluid on the inside; the nearest one is the box's own SDF
     assert np.min([f.phi(inside) for f in faces], axis=0) == pytest.approx(box.phi(inside))
-    # Tube Maps' pieces: the tank's six faces and 12 concave edges; a box obstacle is one piece
+    # Tube Maps' pieces: the tank's six faces; a box obstacle is one piece
     obstacle = solid(name="crate", shape="box", center=[3, 3, 3], half_extents=[0.1, 0.1, 0.1])
     boundary = TubeMapsBoundary(FluidParticles(1, R), SolidSet([tank, obstacle], H), H)
-    assert boundary.num_pieces == 7 and boundary.num_edges == 12
+    assert boundary.num_pieces == 7 and boundary.junctions is not None
     assert list(boundary.piece_solid.to_numpy()) == [0] * 6 + [1]
 
 
-def test_box_tank_edges_subtract_the_concave_edge_correction():
-    """Near an edge of a box tank: both faces' plane values minus C(a, b) of the edge correction."""
-    from taichi_tube.boundary.edge_correction import edge_correction_np
+def test_box_tank_edges_and_corners_take_the_junction_correction():
+    """Near an edge of a box tank: both faces' plane values minus C(a, b, 90 degrees); at a corner the
+    three faces minus the three edges' C plus the corner term D (boundary/junction_correction.py)."""
+    from taichi_tube.boundary.junction_correction import corner_correction_np, pair_correction_np
     tank = solid(particle=(0.5, 0.5, 0.5), name="tank", shape="box", center=[0.5, 0.5, 0.5],
                  half_extents=[0.5, 0.5, 0.5], container=True)
-    particles = FluidParticles(4, R)
+    particles = FluidParticles(6, R)
     solids = SolidSet([tank], H)
     boundary = TubeMapsBoundary(particles, solids, H)
-    a = np.array([0.25, 0.4, 0.6, 0.3]) * H                   # distance to the x = 0 face
-    b = np.array([0.25, 0.3, 0.2, 2.0]) * H                   # distance to the y = 0 face (last: no edge)
-    particles.from_numpy(np.stack([a, b, np.full(4, 0.5)], axis=1))
+    a = np.array([0.25, 0.4, 0.6, 0.3, 0.2, 0.3]) * H                   # distance to the x = 0 face
+    b = np.array([0.25, 0.3, 0.2, 2.0, 0.3, 0.25]) * H                  # to the y = 0 face (4th: no edge)
+    z = np.array([6.0, 6.0, 6.0, 6.0, 0.35, 0.3]) * H                   # to the z = 0 face (last two: corners)
+    particles.from_numpy(np.stack([a, b, z], axis=1))
     boundary.update()
-    c, dc_da, dc_db = edge_correction_np(a, b, H)
-    expected = tube.rho_b(a, 0, 0, H) + tube.rho_b(b, 0, 0, H) - c
+    right = np.full(6, np.pi / 2)
+    pairs = [pair_correction_np(p, q, right, H) for p, q in ((a, b), (a, z), (b, z))]
+    d = corner_correction_np(a, b, z, H)
+    planes = [tube.rho_b_and_derivative(x, 0, 0, H) for x in (a, b, z)]
+    expected = sum(p[0] for p in planes) - sum(c[0] for c in pairs) + d[0]
     out = particles.to_numpy(["rho_b", "grad_rho_b"])
     assert out["rho_b"] == pytest.approx(expected, abs=1e-9)
-    slope_a = tube.rho_b_and_derivative(a, 0, 0, H)[1] - dc_da
-    slope_b = tube.rho_b_and_derivative(b, 0, 0, H)[1] - dc_db
-    assert out["grad_rho_b"][:, 0] == pytest.approx(slope_a, abs=1e-7)   # inward normal of x = 0 is +x
-    assert out["grad_rho_b"][:, 1] == pytest.approx(slope_b, abs=1e-7)
-    assert c[3] == 0.0 and boundary.num_edges == 12
+    slopes = [planes[0][1] - pairs[0][1] - pairs[1][1] + d[1],          # inward normals: +x, +y, +z
+              planes[1][1] - pairs[0][2] - pairs[2][1] + d[2],
+              planes[2][1] - pairs[1][2] - pairs[2][2] + d[3]]
+    for axis in range(3):
+        assert out["grad_rho_b"][:, axis] == pytest.approx(slopes[axis], abs=1e-7)
+    assert pairs[0][0][3] == 0.0 and np.all(d[0][:4] == 0.0) and np.all(d[0][4:] > 0.0)
 
 
 def test_every_configurable_method_is_built_by_the_factory():
@@ -183,9 +189,9 @@ def test_every_configurable_method_is_built_by_the_factory():
 
 def test_box_mesh_tank_is_represented_like_the_analytic_box_tank():
     """A container mesh that is a right-angled convex polyhedron (here a procedural box mesh) gets
-    the analytic tank's pieces: its faces as half-spaces plus the 12 concave-edge corrections, so
-    its rho_B equals the analytic tank's at faces, edges and corners; a hexagonal tank does not
-    (the edge table holds for perpendicular faces only) and stays one mesh piece."""
+    the analytic tank's pieces: its faces as half-spaces with the junction corrections between them,
+    so its rho_B equals the analytic tank's at faces, edges and corners; a hexagonal tank does not
+    (the corner table holds for perpendicular faces only) and stays one mesh piece."""
     center, half = np.array([0.3, 0.2, 0.25]), np.array([0.3, 0.2, 0.25])
     analytic = solid(particle=tuple(center), name="tank", shape="box", center=center.tolist(),
                      half_extents=half.tolist(), container=True)
@@ -200,7 +206,7 @@ def test_box_mesh_tank_is_represented_like_the_analytic_box_tank():
         particles = FluidParticles(len(points), R)
         particles.from_numpy(points)
         boundary = TubeMapsBoundary(particles, SolidSet([tank], H), H)
-        assert boundary.num_pieces == 6 and boundary.num_edges == 12
+        assert boundary.num_pieces == 6
         boundary.update()
         values.append(particles.to_numpy(["rho_b", "grad_rho_b"]))
     assert values[0]["rho_b"].min() > 0.1                               # every point sees the walls

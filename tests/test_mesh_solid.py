@@ -303,7 +303,7 @@ def test_box_mesh_container_is_flat_with_sharp_edges_and_corners(rng):
     # cached values: Hermite-accurate where one face is nearest by two cells or more; near the bisector of
     # a concave edge the nearest face's value has a kink that cells of h/2 smear (up to ~0.26 here), as
     # the mesh answers for its nearest face only (a tank of planar patches wants the analytic box's
-    # faces-plus-edge-correction treatment: geometry/mesh_features.py, convex_polyhedron_planes)
+    # faces-plus-junction-correction treatment: geometry/mesh_features.py, convex_polyhedron_planes)
     gaps = np.sort(half - np.abs(inside), axis=1)
     one_face = gaps[:, 1] - gaps[:, 0] > 2 * box.spacings[0]
     assert one_face.sum() > 50

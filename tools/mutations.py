@@ -49,22 +49,25 @@ class Mutation:
 
 
 MUTATIONS = [
-    Mutation("rho_B x1.3", "every piece's rho_B and gradient and every edge correction scaled by 1.3 "
+    Mutation("rho_B x1.3", "every piece's rho_B and gradient and every junction correction scaled by 1.3 "
                            "(the model itself: the solids' contacts scaled alike)", (
         Patch(TUBE_MAPS, "value, slope = self.evaluate(s.phi, H, K, self.h)\n",
               "value, slope = self.evaluate(s.phi, H, K, self.h)\n"
               "                value, slope = 1.3 * value, 1.3 * slope\n"),
-        Patch(TUBE_MAPS, "g_a, g_b = -dc_da * a.normal, -dc_db * b.normal\n",
-              "c, dc_da, dc_db = 1.3 * c, 1.3 * dc_da, 1.3 * dc_db\n"
-              "                        g_a, g_b = -dc_da * a.normal, -dc_db * b.normal\n"),
+        Patch(TUBE_MAPS, "g_k, g_l = -dc_dk * n_k, -dc_dl * n_l\n",
+              "c, dc_dk, dc_dl = 1.3 * c, 1.3 * dc_dk, 1.3 * dc_dl\n"
+              "                        g_k, g_l = -dc_dk * n_k, -dc_dl * n_l\n"),
+        Patch(TUBE_MAPS, "f_k, f_l, f_q = w * dd_dk * n_k, w * dd_dl * n_l, w * dd_dq * n_q\n",
+              "w = 1.3 * w\n"
+              "                                f_k, f_l, f_q = w * dd_dk * n_k, w * dd_dl * n_l, w * dd_dq * n_q\n"),
     )),
     Mutation("rho_B x1.3 at _finish", "rho_B and grad rho_B scaled by 1.3 where _finish stores them "
                                       "(the fluid's side only: the contacts keep the unscaled shares)", (
         Patch(TUBE_MAPS, "self._finish(i, rho_b, grad, vb_dot_grad)",
               "self._finish(i, 1.3 * rho_b, 1.3 * grad, vb_dot_grad)"),
     )),
-    Mutation("no edge correction", "the concave-edge correction of summed tank faces removed", (
-        Patch(TUBE_MAPS, "if ti.static(self.num_edges > 0):", "if ti.static(False):"),
+    Mutation("no junction correction", "the junction correction of summed pieces (tank faces, solids) removed", (
+        Patch(TUBE_MAPS, "if ti.static(self.junctions is not None):", "if ti.static(False):"),
     )),
     Mutation("one solid per particle", "all of a particle's contacts given to its first contact's solid "
                                        "(the old 'strongest solid' rule)", (

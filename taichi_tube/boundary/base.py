@@ -113,12 +113,10 @@ class BoundaryMethod:
             ti.atomic_add(self.overflow[None], 1)
 
     @ti.func
-    def _add_to_contact(self, i, entry, rho, grad):
-        """Add ``rho`` and ``grad`` to the contact of piece ``entry`` (an edge correction along that face's normal)."""
-        for k in range(self.contact_count[i]):
-            if self.contact_entry[i, k] == entry:
-                self.contact_rho[i, k] += rho
-                self.contact_grad[i, k] += grad
+    def _add_to_contact(self, i, k, rho, grad):
+        """Add ``rho`` and ``grad`` to particle i's contact k (a junction correction's share of that contact)."""
+        self.contact_rho[i, k] += rho
+        self.contact_grad[i, k] += grad
 
     @ti.func
     def _finish(self, i, rho_b, grad, vb_dot_grad):

@@ -4,13 +4,14 @@ Most solids are one piece, their own surface. A box *container* (the dam-break t
 faces as half-spaces (in the order -x, +x, -y, +y, -z, +z, in the box's body frame): each face
 is exact, so near a concave edge both walls contribute, where the box SDF would only see the
 nearest one (the closed form assumes a smooth surface, paper §6). The sum over-counts what lies
-behind an edge; Tube Maps subtracts that per pair of faces meeting at an edge
-(boundary/edge_correction.py). A box obstacle keeps its SDF; points whose closest point is on an
-edge or corner are flagged sharp and use the planar order.
+behind an edge or a corner; Tube Maps subtracts that for every pair (and adds back for every
+triple) of pieces a particle sees, whichever solids they belong to (boundary/junction_correction.py).
+A box obstacle keeps its SDF; points whose closest point is on an edge or corner are flagged sharp
+and use the planar order.
 
 A *mesh* container that is a convex polyhedron whose patches meet at right angles (a box-mesh
 tank: geometry/mesh_features.py finds its patches) is represented like the analytic box tank. The
-edge correction is tabulated for perpendicular faces only, so polyhedral tanks with other angles
+corner term is tabulated for perpendicular faces only, so polyhedral tanks with other angles
 (a hexagonal tank) keep their mesh SDF with the planar order at the sharp edges.
 """
 from dataclasses import dataclass, field
@@ -21,17 +22,16 @@ from taichi_tube.geometry import shapes
 from taichi_tube.geometry.mesh_features import convex_polyhedron_planes
 
 OWN_SURFACE = -2          # piece kind: query the solid's own surface (analytic or mesh)
-RIGHT_ANGLE_TOL_DEG = 0.5  # a mesh tank's patches must meet at 90 degrees within this for the edge table
+RIGHT_ANGLE_TOL_DEG = 0.5  # a mesh tank's patches must meet at 90 degrees within this for the corner table
 
 
 @dataclass
 class Pieces:
     """Per piece: solid index, kind (OWN_SURFACE or an analytic kind in the solid's body frame)
-    and packed params; pairs of piece indices meeting at a concave edge."""
+    and packed params."""
     solid: list = field(default_factory=list)
     kind: list = field(default_factory=list)
     params: list = field(default_factory=list)
-    concave_edges: list = field(default_factory=list)
 
     def __len__(self):
         return len(self.solid)
@@ -49,19 +49,18 @@ def box_tank_faces(box: shapes.Box) -> list:
 
 
 def right_angled_tank_faces(vertices, faces):
-    """(planes with the fluid inside, pairs of planes meeting at an edge) of a mesh that is a convex
-    polyhedron whose patches meet at right angles, else None."""
+    """The planes (fluid inside) of a mesh that is a convex polyhedron whose patches meet at right
+    angles, else None."""
     polyhedron = convex_polyhedron_planes(vertices, faces)
     if polyhedron is None or np.any(np.abs(np.abs(polyhedron.pair_angle) - 90.0) > RIGHT_ANGLE_TOL_DEG):
         return None
-    planes = [shapes.Plane(p, -n) for p, n in zip(polyhedron.points, polyhedron.normals)]
-    return planes, [tuple(int(k) for k in pair) for pair in polyhedron.pairs]
+    return [shapes.Plane(p, -n) for p, n in zip(polyhedron.points, polyhedron.normals)]
 
 
 def _tank_of(config, shape):
-    """(faces, concave edge pairs) when Tube Maps represents this solid by its faces, else None."""
+    """The faces when Tube Maps represents this solid by its faces, else None."""
     if isinstance(shape, shapes.Box) and shape.container:
-        return box_tank_faces(shape), [(i, j) for i in range(6) for j in range(i + 1, 6) if i // 2 != j // 2]
+        return box_tank_faces(shape)
     if config.shape == "mesh" and config.container and not config.deforms:     # a deforming tank keeps its SDF
         return right_angled_tank_faces(*config.load())
     return None
@@ -71,15 +70,12 @@ def pieces_of(solids) -> Pieces:
     """Tube Maps' pieces for a SolidSet (its analytic shapes are in :attr:`SolidSet.shapes`)."""
     out = Pieces()
     for o, (config, shape) in enumerate(zip(solids.configs, solids.shapes)):
-        tank = _tank_of(config, shape)
-        if tank is not None:
-            first = len(out)
-            faces, edges = tank
+        faces = _tank_of(config, shape)
+        if faces is not None:
             for face in faces:
                 out.solid.append(o)
                 out.kind.append(face.kind)
                 out.params.append(face.pack())
-            out.concave_edges += [(first + i, first + j) for i, j in edges]
         else:
             out.solid.append(o)
             out.kind.append(OWN_SURFACE)

@@ -1,27 +1,33 @@
 """Tube Maps boundary handling: the closed form (boundary/tube.py) evaluated per fluid particle from
 the d, n, H, K of every piece within reach (boundary/tank_faces.py: a solid's own surface, or a box
-tank's faces), minus the over-count of summed faces at concave edges (boundary/edge_correction.py)."""
+tank's faces), corrected where pieces meet at a concave junction (boundary/junction_correction.py)."""
 import numpy as np
 import taichi as ti
 
 from taichi_tube import runtime
 from taichi_tube.boundary import tube
-from taichi_tube.boundary.base import BoundaryMethod
-from taichi_tube.boundary.edge_correction import EdgeCorrection
+from taichi_tube.boundary.base import MAX_CONTACTS, BoundaryMethod
+from taichi_tube.boundary.junction_correction import JunctionCorrection
 from taichi_tube.boundary.tank_faces import OWN_SURFACE, pieces_of
 from taichi_tube.geometry import shapes
+
+ORTHOGONAL_TOL = 0.1      # |n_i . n_j| at which a triple's corner term D has tapered to zero
 
 
 @ti.data_oriented
 class TubeMapsBoundary(BoundaryMethod):
-    """rho_B = sum over pieces of the Tube Maps value (order 0: the planar baseline).
+    """rho_B = sum over pieces of the Tube Maps value (order 0: the planar baseline), minus the
+    over-count at junctions.
 
     Sharp points (box edges and corners) and curvatures above the threshold use order 0
     (paper §6). The gradient is d rho_B / d d times the normal (H and K are taken as constant
-    along the normal, as in the paper). Where two summed faces meet at a concave edge (a box
-    tank), C(a, b) of the edge correction is subtracted, with its gradient split between the two
-    faces' contacts along their normals; corners (three faces) are left with the three edge
-    corrections only.
+    along the normal, as in the paper). Every pair of a particle's contacts is a junction of two
+    half-spaces (each piece's distance and normal at its closest point): C(a, b, alpha) is
+    subtracted, its gradient split between the two contacts along their normals and its rho half to
+    each; every triple adds the corner term D(a, b, c) of three perpendicular half-spaces, weighted
+    by (1 - (n_i . n_j / ORTHOGONAL_TOL)^2)^2 per pair (1 at a box corner, 0 beyond the tolerance:
+    no table holds other trihedral angles), a third to each contact. C and D vanish where the pieces
+    do not both reach the particle's kernel ball (boundary/junction_correction.py).
     """
 
     name = "tube_maps"
@@ -35,27 +41,22 @@ class TubeMapsBoundary(BoundaryMethod):
         pieces = pieces_of(solids)
         self.num_pieces = len(pieces)
         self.any_own_surface = OWN_SURFACE in pieces.kind    # else only analytic pieces are compiled in
-        self.num_edges = len(pieces.concave_edges)
         count = max(self.num_pieces, 1)
         self.piece_solid = ti.field(ti.i32, count)
         self.piece_kind = ti.field(ti.i32, count)
         self.piece_params = ti.Vector.field(shapes.PARAM_SIZE, runtime.real(), count)
-        self.edge_pairs = ti.Vector.field(2, ti.i32, max(self.num_edges, 1))   # piece pairs at concave edges
         if self.num_pieces:
             self.piece_solid.from_numpy(np.array(pieces.solid, dtype=np.int32))
             self.piece_kind.from_numpy(np.array(pieces.kind, dtype=np.int32))
             self.piece_params.from_numpy(np.stack(pieces.params).astype(runtime.np_real()))
-        if self.num_edges:
-            if any(pieces.kind[e] != shapes.KIND_PLANE for pair in pieces.concave_edges for e in pair):
-                raise ValueError("tube_maps: a concave edge joins pieces that are not planes (tank_faces.py)")
-            self.edge_pairs.from_numpy(np.array(pieces.concave_edges, dtype=np.int32))
         # The wall shifted into the solid by delta (boundary/tube.py: shrunk_surface); rho_B and the
-        # edge correction C vanish beyond h (1 + 1/factor) - delta: the kernel ball then misses the
+        # junction terms vanish beyond h (1 + 1/factor) - delta: the kernel ball then misses the
         # wall's gamma ramp, which reaches h / factor - delta into the fluid.
         self.delta = self.h * float(wall_offset) / float(factor)
         self.inside_depth = self.delta       # push-out beyond the shifted ramp's start (BoundaryMethod)
         self.reach = self.h * (1.0 + 1.0 / float(factor)) - self.delta
-        self.edges = EdgeCorrection(float(factor)) if self.num_edges else None
+        # a single piece never meets another: no junction tables, no junction code compiled
+        self.junctions = JunctionCorrection(float(factor)) if self.num_pieces >= 2 else None
 
     @classmethod
     def from_config(cls, boundary_config, particles, solids, support_radius):
@@ -72,12 +73,6 @@ class TubeMapsBoundary(BoundaryMethod):
             if self.piece_kind[e] == OWN_SURFACE:
                 s = self.solids.query(o, x)
         return s
-
-    @ti.func
-    def _face(self, e, x):
-        """Piece e, a plane (a box tank's face: every concave edge joins two), at world point x: the edge
-        correction's query, without the other shapes' and the meshes' code (a smaller kernel to compile)."""
-        return self.solids.query_plane(self.piece_solid[e], self.piece_params[e], x)
 
     @ti.func
     def _piece_value(self, e, x):
@@ -110,25 +105,56 @@ class TubeMapsBoundary(BoundaryMethod):
             rho_b = 0.0 * x[0]
             grad = 0.0 * x
             vb_dot_grad = 0.0 * x[0]
+            dist = ti.Vector([0.0] * MAX_CONTACTS) * x[0]              # per contact: phi + delta [m],
+            normal = ti.Matrix([[0.0] * 3] * MAX_CONTACTS) * x[0]     # the inward normal,
+            velocity = ti.Matrix([[0.0] * 3] * MAX_CONTACTS) * x[0]   # the surface velocity
             for e in range(self.num_pieces):
                 s, value, g = self._piece_value(e, x)
                 if s.phi < self.reach:
+                    k = self.contact_count[i]
+                    if k < MAX_CONTACTS:
+                        dist[k] = s.phi + self.delta
+                        for comp in ti.static(range(3)):
+                            normal[k, comp] = s.normal[comp]
+                            velocity[k, comp] = s.velocity[comp]
                     rho_b += value
                     grad += g
                     vb_dot_grad += s.velocity.dot(g)
                     self._add_contact(i, e, self.piece_solid[e], value, g, x, s)
-            if ti.static(self.num_edges > 0):
-                for k in range(self.num_edges if self.contact_count[i] >= 2 else 0):
-                    pair = self.edge_pairs[k]
-                    a = self._face(pair[0], x)
-                    b = self._face(pair[1], x)
-                    if a.phi < self.reach and b.phi < self.reach:
-                        c, dc_da, dc_db = self.edges.value_and_gradient(a.phi + self.delta, b.phi + self.delta,
-                                                                         self.h)
-                        g_a, g_b = -dc_da * a.normal, -dc_db * b.normal
+            if ti.static(self.junctions is not None):
+                count = ti.min(self.contact_count[i], MAX_CONTACTS)
+                for k in range(count):
+                    for l in range(k + 1, count):
+                        n_k, n_l = self._row(normal, k), self._row(normal, l)
+                        c, dc_dk, dc_dl = self.junctions.pair(dist[k], dist[l], -n_k.dot(n_l), self.h)
+                        g_k, g_l = -dc_dk * n_k, -dc_dl * n_l
                         rho_b -= c
-                        grad += g_a + g_b
-                        vb_dot_grad += a.velocity.dot(g_a) + b.velocity.dot(g_b)
-                        self._add_to_contact(i, pair[0], -0.5 * c, g_a)     # the over-count, half to each face
-                        self._add_to_contact(i, pair[1], -0.5 * c, g_b)
+                        grad += g_k + g_l
+                        vb_dot_grad += self._row(velocity, k).dot(g_k) + self._row(velocity, l).dot(g_l)
+                        self._add_to_contact(i, k, -0.5 * c, g_k)     # the over-count, half to each
+                        self._add_to_contact(i, l, -0.5 * c, g_l)
+                        for q in range(l + 1, count):
+                            n_q = self._row(normal, q)
+                            w = (self._perpendicular(n_k.dot(n_l)) * self._perpendicular(n_k.dot(n_q))
+                                 * self._perpendicular(n_l.dot(n_q)))
+                            if w > 0.0:
+                                d, dd_dk, dd_dl, dd_dq = self.junctions.corner(dist[k], dist[l], dist[q], self.h)
+                                f_k, f_l, f_q = w * dd_dk * n_k, w * dd_dl * n_l, w * dd_dq * n_q
+                                rho_b += w * d
+                                grad += f_k + f_l + f_q
+                                vb_dot_grad += (self._row(velocity, k).dot(f_k) + self._row(velocity, l).dot(f_l)
+                                                + self._row(velocity, q).dot(f_q))
+                                self._add_to_contact(i, k, w * d / 3.0, f_k)     # a third to each
+                                self._add_to_contact(i, l, w * d / 3.0, f_l)
+                                self._add_to_contact(i, q, w * d / 3.0, f_q)
             self._finish(i, rho_b, grad, vb_dot_grad)
+
+    @ti.func
+    def _row(self, m, k):
+        return ti.Vector([m[k, 0], m[k, 1], m[k, 2]])
+
+    @ti.func
+    def _perpendicular(self, cos_angle):
+        """The corner term's weight from one pair's n_i . n_j: 1 when perpendicular, 0 past ORTHOGONAL_TOL."""
+        t = ti.max(1.0 - (cos_angle / ORTHOGONAL_TOL) ** 2, 0.0)
+        return t * t
