@@ -147,7 +147,7 @@ def test_box_container_is_six_inward_faces():
     # Tube Maps' pieces: the tank's six faces; a box obstacle is one piece
     obstacle = solid(name="crate", shape="box", center=[3, 3, 3], half_extents=[0.1, 0.1, 0.1])
     boundary = TubeMapsBoundary(FluidParticles(1, R), SolidSet([tank, obstacle], H), H)
-    assert boundary.num_pieces == 7 and boundary.junctions is not None
+    assert boundary.num_pieces == 7 and boundary.has_junctions
     assert list(boundary.piece_solid.to_numpy()) == [0] * 6 + [1]
 
 

@@ -67,7 +67,7 @@ MUTATIONS = [
               "self._finish(i, 1.3 * rho_b, 1.3 * grad, vb_dot_grad)"),
     )),
     Mutation("no junction correction", "the junction correction of summed pieces (tank faces, solids) removed", (
-        Patch(TUBE_MAPS, "if ti.static(self.junctions is not None):", "if ti.static(False):"),
+        Patch(TUBE_MAPS, "if ti.static(self.has_junctions):", "if ti.static(False):"),
     )),
     Mutation("one solid per particle", "all of a particle's contacts given to its first contact's solid "
                                        "(the old 'strongest solid' rule)", (

@@ -56,7 +56,8 @@ class TubeMapsBoundary(BoundaryMethod):
         self.inside_depth = self.delta       # push-out beyond the shifted ramp's start (BoundaryMethod)
         self.reach = self.h * (1.0 + 1.0 / float(factor)) - self.delta
         # a single piece never meets another: no junction tables, no junction code compiled
-        self.junctions = JunctionCorrection(float(factor)) if self.num_pieces >= 2 else None
+        self.has_junctions = self.num_pieces >= 2
+        self.junctions = JunctionCorrection(float(factor)) if self.has_junctions else None
 
     @classmethod
     def from_config(cls, boundary_config, particles, solids, support_radius):
@@ -121,7 +122,7 @@ class TubeMapsBoundary(BoundaryMethod):
                     grad += g
                     vb_dot_grad += s.velocity.dot(g)
                     self._add_contact(i, e, self.piece_solid[e], value, g, x, s)
-            if ti.static(self.junctions is not None):
+            if ti.static(self.has_junctions):
                 count = ti.min(self.contact_count[i], MAX_CONTACTS)
                 for k in range(count):
                     for l in range(k + 1, count):
