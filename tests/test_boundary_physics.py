@@ -41,7 +41,7 @@ SIDE_TOLERANCE = 0.05                     # x rho0 g V: side force on a submerge
 WEIGHT_TOLERANCE = 0.005                  # (tank + sphere) vertical force / fluid weight
 PER_CLASS = 6                             # particles per wall class checked against Eq. 8
 MC_SAMPLES = 200_000                      # per particle: standard error ~0.002 at rho_B ~ 0.4
-MODEL_BOUND = {1: 0.003, 2: 0.003, 3: 0.01}     # rho_B - Eq. 8 beyond Monte Carlo noise, per class
+MODEL_BOUND = {1: 0.003, 2: 0.003, 3: 0.003}    # rho_B - Eq. 8 beyond Monte Carlo noise, per class
 DENSITY_TOLERANCE = 0.01                  # rho / rho0 - 1 of the fluid at rest
 LONE_CENTER = (0.3, 0.3, 0.3)
 PAIR_GAP = 0.06                           # 0.75 h between the pair's surfaces
@@ -211,14 +211,13 @@ def test_settled_column_density_at_walls_edges_corners_matches_eq8(lone_sphere):
     deepest into it (smallest largest distance to its faces). There:
       * the model's rho_B equals Monte Carlo of Eq. 8 with the exact SDF (box tank and sphere,
         shrunk by the wall offset) within 4 standard errors plus MODEL_BOUND of the class:
-        faces and edges are exact up to the edge table's interpolation (measured within 1.5
-        standard errors here, 2.1 over 30 particles with 400k samples each); at a corner the
-        model leaves the three faces' common over-count (measured -0.002..-0.006 at the corner
-        particles);
+        faces, edges and corners are exact up to the junction tables' interpolation
+        (boundary/junction_correction.py; before the corner term D the corner particles were off by
+        -0.002..-0.006);
       * the fluid density with Eq. 8 for the boundary term, rho/rho0 - (rho_B - Eq. 8), is 1
         within the same bound plus DENSITY_TOLERANCE: the fluid really fills the space at rest;
       * the solver's own density below the surface layer is rho0 within DENSITY_TOLERANCE.
-    Measured at wall_offset 0.8 (standard errors 0.0019): removing the edge correction
+    Measured at wall_offset 0.8 (standard errors 0.0019): removing the junction correction
     over-counts +0.030..0.034 at the edge particles and +0.062..0.066 at the corners; rho_B x1.3
     is off by +0.07 or more at every class."""
     run = lone_sphere
