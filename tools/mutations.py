@@ -56,10 +56,10 @@ MUTATIONS = [
               "                value, slope = 1.3 * value, 1.3 * slope\n"),
         Patch(TUBE_MAPS, "g_k, g_l = -dc_dk * n_k, -dc_dl * n_l\n",
               "c, dc_dk, dc_dl = 1.3 * c, 1.3 * dc_dk, 1.3 * dc_dl\n"
-              "                        g_k, g_l = -dc_dk * n_k, -dc_dl * n_l\n"),
+              "                    g_k, g_l = -dc_dk * n_k, -dc_dl * n_l\n"),
         Patch(TUBE_MAPS, "f_k, f_l, f_q = w * dd_dk * n_k, w * dd_dl * n_l, w * dd_dq * n_q\n",
               "w = 1.3 * w\n"
-              "                                f_k, f_l, f_q = w * dd_dk * n_k, w * dd_dl * n_l, w * dd_dq * n_q\n"),
+              "                            f_k, f_l, f_q = w * dd_dk * n_k, w * dd_dl * n_l, w * dd_dq * n_q\n"),
     )),
     Mutation("rho_B x1.3 at _finish", "rho_B and grad rho_B scaled by 1.3 where _finish stores them "
                                       "(the fluid's side only: the contacts keep the unscaled shares)", (
@@ -67,7 +67,8 @@ MUTATIONS = [
               "self._finish(i, 1.3 * rho_b, 1.3 * grad, vb_dot_grad)"),
     )),
     Mutation("no junction correction", "the junction correction of summed pieces (tank faces, solids) removed", (
-        Patch(TUBE_MAPS, "if ti.static(self.has_junctions):", "if ti.static(False):"),
+        Patch(TUBE_MAPS, "        if self.has_junctions:\n            self._update_junctions()",
+              "        if False:\n            self._update_junctions()"),
     )),
     Mutation("one solid per particle", "all of a particle's contacts given to its first contact's solid "
                                        "(the old 'strongest solid' rule)", (

@@ -55,9 +55,18 @@ class TubeMapsBoundary(BoundaryMethod):
         self.delta = self.h * float(wall_offset) / float(factor)
         self.inside_depth = self.delta       # push-out beyond the shifted ramp's start (BoundaryMethod)
         self.reach = self.h * (1.0 + 1.0 / float(factor)) - self.delta
-        # a single piece never meets another: no junction tables, no junction code compiled
+        # a single piece never meets another: no junction tables, no junction kernel compiled; with
+        # fewer than three pieces no corner term. The junction terms run as a kernel of their own,
+        # from each contact's distance, normal and velocity, so that their code does not grow the
+        # pieces' kernel (which inlines every solid's query; LLVM's time grows faster than its size).
         self.has_junctions = self.num_pieces >= 2
-        self.junctions = JunctionCorrection(float(factor)) if self.has_junctions else None
+        self.has_corners = self.num_pieces >= 3
+        if self.has_junctions:
+            self.junctions = JunctionCorrection(float(factor))
+            real, shape = runtime.real(), (particles.n_max, MAX_CONTACTS)
+            self.contact_dist = ti.field(real, shape)                  # phi + delta [m]
+            self.contact_normal = ti.Vector.field(3, real, shape)      # into the fluid
+            self.contact_velocity = ti.Vector.field(3, real, shape)    # of the surface point
 
     @classmethod
     def from_config(cls, boundary_config, particles, solids, support_radius):
@@ -98,61 +107,68 @@ class TubeMapsBoundary(BoundaryMethod):
                 g = slope * s.normal
         return s, value, g
 
-    @ti.kernel
     def _update(self):
+        self._update_pieces()
+        if self.has_junctions:
+            self._update_junctions()
+
+    @ti.kernel
+    def _update_pieces(self):
         for i in range(self.p.n[None]):
             x = self.p.x[i]
             self._begin(i)
             rho_b = 0.0 * x[0]
             grad = 0.0 * x
             vb_dot_grad = 0.0 * x[0]
-            dist = ti.Vector([0.0] * MAX_CONTACTS) * x[0]              # per contact: phi + delta [m],
-            normal = ti.Matrix([[0.0] * 3] * MAX_CONTACTS) * x[0]     # the inward normal,
-            velocity = ti.Matrix([[0.0] * 3] * MAX_CONTACTS) * x[0]   # the surface velocity
             for e in range(self.num_pieces):
                 s, value, g = self._piece_value(e, x)
                 if s.phi < self.reach:
-                    k = self.contact_count[i]
-                    if k < MAX_CONTACTS:
-                        dist[k] = s.phi + self.delta
-                        for comp in ti.static(range(3)):
-                            normal[k, comp] = s.normal[comp]
-                            velocity[k, comp] = s.velocity[comp]
+                    if ti.static(self.has_junctions):
+                        k = self.contact_count[i]
+                        if k < MAX_CONTACTS:
+                            self.contact_dist[i, k] = s.phi + self.delta
+                            self.contact_normal[i, k] = s.normal
+                            self.contact_velocity[i, k] = s.velocity
                     rho_b += value
                     grad += g
                     vb_dot_grad += s.velocity.dot(g)
                     self._add_contact(i, e, self.piece_solid[e], value, g, x, s)
-            if ti.static(self.has_junctions):
-                count = ti.min(self.contact_count[i], MAX_CONTACTS)
-                for k in range(count):
-                    for l in range(k + 1, count):
-                        n_k, n_l = self._row(normal, k), self._row(normal, l)
-                        c, dc_dk, dc_dl = self.junctions.pair(dist[k], dist[l], -n_k.dot(n_l), self.h)
-                        g_k, g_l = -dc_dk * n_k, -dc_dl * n_l
-                        rho_b -= c
-                        grad += g_k + g_l
-                        vb_dot_grad += self._row(velocity, k).dot(g_k) + self._row(velocity, l).dot(g_l)
-                        self._add_to_contact(i, k, -0.5 * c, g_k)     # the over-count, half to each
-                        self._add_to_contact(i, l, -0.5 * c, g_l)
-                        for q in range(l + 1, count):
-                            n_q = self._row(normal, q)
-                            w = (self._perpendicular(n_k.dot(n_l)) * self._perpendicular(n_k.dot(n_q))
-                                 * self._perpendicular(n_l.dot(n_q)))
-                            if w > 0.0:
-                                d, dd_dk, dd_dl, dd_dq = self.junctions.corner(dist[k], dist[l], dist[q], self.h)
-                                f_k, f_l, f_q = w * dd_dk * n_k, w * dd_dl * n_l, w * dd_dq * n_q
-                                rho_b += w * d
-                                grad += f_k + f_l + f_q
-                                vb_dot_grad += (self._row(velocity, k).dot(f_k) + self._row(velocity, l).dot(f_l)
-                                                + self._row(velocity, q).dot(f_q))
-                                self._add_to_contact(i, k, w * d / 3.0, f_k)     # a third to each
-                                self._add_to_contact(i, l, w * d / 3.0, f_l)
-                                self._add_to_contact(i, q, w * d / 3.0, f_q)
             self._finish(i, rho_b, grad, vb_dot_grad)
 
-    @ti.func
-    def _row(self, m, k):
-        return ti.Vector([m[k, 0], m[k, 1], m[k, 2]])
+    @ti.kernel
+    def _update_junctions(self):
+        for i in range(self.p.n[None]):
+            count = ti.min(self.contact_count[i], MAX_CONTACTS)
+            rho_b = 0.0 * self.p.rho_b[i]
+            grad = 0.0 * self.p.grad_rho_b[i]
+            vb_dot_grad = 0.0 * rho_b
+            for k in range(count):
+                n_k, v_k, a_k = self.contact_normal[i, k], self.contact_velocity[i, k], self.contact_dist[i, k]
+                for l in range(k + 1, count):
+                    n_l, v_l, a_l = self.contact_normal[i, l], self.contact_velocity[i, l], self.contact_dist[i, l]
+                    c, dc_dk, dc_dl = self.junctions.pair(a_k, a_l, -n_k.dot(n_l), self.h)
+                    g_k, g_l = -dc_dk * n_k, -dc_dl * n_l
+                    rho_b -= c
+                    grad += g_k + g_l
+                    vb_dot_grad += v_k.dot(g_k) + v_l.dot(g_l)
+                    self._add_to_contact(i, k, -0.5 * c, g_k)     # the over-count, half to each
+                    self._add_to_contact(i, l, -0.5 * c, g_l)
+                    for q in range(l + 1, count if ti.static(self.has_corners) else 0):
+                        n_q = self.contact_normal[i, q]
+                        w = (self._perpendicular(n_k.dot(n_l)) * self._perpendicular(n_k.dot(n_q))
+                             * self._perpendicular(n_l.dot(n_q)))
+                        if w > 0.0:
+                            d, dd_dk, dd_dl, dd_dq = self.junctions.corner(a_k, a_l, self.contact_dist[i, q], self.h)
+                            f_k, f_l, f_q = w * dd_dk * n_k, w * dd_dl * n_l, w * dd_dq * n_q
+                            rho_b += w * d
+                            grad += f_k + f_l + f_q
+                            vb_dot_grad += v_k.dot(f_k) + v_l.dot(f_l) + self.contact_velocity[i, q].dot(f_q)
+                            self._add_to_contact(i, k, w * d / 3.0, f_k)     # a third to each
+                            self._add_to_contact(i, l, w * d / 3.0, f_l)
+                            self._add_to_contact(i, q, w * d / 3.0, f_q)
+            self.p.rho_b[i] += rho_b
+            self.p.grad_rho_b[i] += grad
+            self.vb_dot_grad[i] += vb_dot_grad
 
     @ti.func
     def _perpendicular(self, cos_angle):
