@@ -169,7 +169,7 @@ def _tank_distance(x):
 
 def test_box_tank_corner_counts_each_wall_once(maps, rng):
     """In the tank's corner the map, built from the box's own SDF, matches Eq. 8 (Monte Carlo): no
-    summed-faces over-count, which the six-face sum without Tube Maps' edge table would have."""
+    summed-faces over-count, which the six-face sum without Tube Maps' junction correction would have."""
     particles, solids, boundary = maps
     solids.set_pose(0, np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3))
     corner = TANK_CENTER - TANK_HALF

@@ -207,7 +207,7 @@ def test_supplement_d_force_density_is_eq_51_interpolated(result):
     assert np.count_nonzero(den) > 50                    # the ball's vertices (the tank's face planes have no triangle)
     got = sim.parts.coupler.force_density.to_numpy()
     np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
-    # the shares of rho_B the contacts carry sum to the particle's rho_B (edge corrections included)
+    # the shares of rho_B the contacts carry sum to the particle's rho_B (junction corrections included)
     np.testing.assert_allclose(np.where(live, b.contact_rho.to_numpy()[:n, :len(k)], 0).sum(axis=1),
                                sim.particles.rho_b.to_numpy()[:n], rtol=1e-10, atol=1e-12)
 

@@ -14,7 +14,7 @@ The node grid, its build loop, twists, interpolation and rebuild timing are boun
 - Values: n^3 Gauss-Legendre quadrature of Eq. 8 and of its gradient at each band node
   (boundary/density_map.py), with Phi the solid's own signed distance in its body frame
   (SolidSet.body_phi: exact for analytic shapes and box tanks, whose edges and corners are thus
-  counted once, with no Tube-Maps-style edge correction; a mesh's SDF grid sampled trilinearly).
+  counted once, with no Tube-Maps-style junction correction; a mesh's SDF grid sampled trilinearly).
 - Per particle (``interpolation``, boundary.map_interpolation): ``hermite``, tensor cubic Hermite
   interpolation of values and gradients over the cell's corners (geometry/hermite.py, the scheme of the
   mesh grid values); or ``cubic_lagrange``, as SPlisHSPlasH: Discregrid's 32-node cubic serendipity

@@ -18,8 +18,8 @@ finds those features once, in numpy, from the connectivity and the rest position
 :func:`convex_polyhedron_planes` recognises a convex polyhedron (a box or hexagonal tank):
 every sharp edge convex, every patch between sharp edges planar, all vertices on the inner side
 of every patch plane. A container of that shape can then be handled as the analytic box tank
-is (solids/solid_set.py): its patches as half-spaces plus a concave-edge correction per pair of
-patches that meet at an edge.
+is (boundary/tank_faces.py): its patches as half-spaces, with the junction correction between the
+patches a particle sees (boundary/junction_correction.py).
 """
 from __future__ import annotations
 

@@ -31,8 +31,13 @@ def eq8_phi(solid_shapes, delta=0.0):
 
     With ``boundary.wall_offset`` the model evaluates Eq. 8 for each solid shrunk by delta =
     w h / factor (boundary/tube.py: shrunk_surface; TubeMapsBoundary.delta): a box container's
-    faces move out by delta, its edges staying sharp as Tube Maps' faces and edge correction
-    have them; any other shape gets phi + delta (exact for planes, spheres and cylinders)."""
+    faces move out by delta, its edges staying sharp as Tube Maps' faces and junction correction
+    have them; any other shape gets phi + delta (exact for planes, spheres and cylinders).
+
+    The minimum over separate solids is the union's SDF in the fluid and inside one solid away from
+    the others; where solids overlap behind a junction (its vertex region) it is minus the larger
+    depth, not minus the distance to the fluid: at a 90-degree junction of two solids that lowers
+    Eq. 8 by 2e-4 at 0.41 h from both walls (a settled particle) and 1.6e-3 at 0.3 h (measured)."""
     def shrunk(s):
         if isinstance(s, shapes.Box) and s.container:
             return shapes.Box(s.center, s.half_extents + delta, s.rotation, container=True).phi
