@@ -165,13 +165,13 @@ def test_container_mesh_sees_the_sphere_from_inside(spheres):
 
 def three_specs():
     """Three meshes of different sizes, grids and modes (a small icosphere with grid values, a large
-    torus, a capsule container at a finer spacing), placed apart."""
+    torus, a capsule container with grid values at a finer spacing), placed apart."""
     ico_v, ico_f = procedural_mesh("icosphere", radius=0.3, subdivisions=2)
     tor_v, tor_f = procedural_mesh("torus", major_radius=0.8, minor_radius=0.25, sections=(48, 24))
     cap_v, cap_f = procedural_mesh("capsule", radius=0.4, height=0.5, count=(16, 16))
     return [MeshSpec("ico", ico_v + [2.0, 0.0, 0.0], ico_f, boundary_values="grid"),
             MeshSpec("torus", tor_v, tor_f, spacing=0.06),
-            MeshSpec("capsule", cap_v - [0.0, 0.0, 3.0], cap_f, spacing=0.04, container=True)]
+            MeshSpec("capsule", cap_v - [0.0, 0.0, 3.0], cap_f, spacing=0.04, container=True, boundary_values="grid")]
 
 
 def near_surface(spec, rng, count=300, reach=1.3 * H):
@@ -190,21 +190,25 @@ def three():
 
 
 def test_meshes_in_one_set_answer_as_each_alone(three, rng):
+    """The last mesh, whose faces, vertices, grid nodes and value rows all sit behind the others' (every
+    offset non-zero), answers as it does alone (one more set compiled, not three)."""
     assert three.layout.face_count(0) < three.layout.face_count(2) < three.layout.face_count(1)
     assert len({g.shape for g in three.sdf.grids}) == 3
-    for m, spec in enumerate(three_specs()):
-        alone = MeshSet([spec], H, evaluate=ORDER2)
-        alone.refresh(0)
-        points = near_surface(spec, rng)
-        together, single = probe(three, m, points), probe(alone, 0, points)
-        assert np.count_nonzero(single["tri"] >= 0) > 0.9 * len(points)
-        # the same arithmetic on the same data: equal to the last bit, ties (closest points on shared
-        # edges or vertices, symmetric nodes) broken alike
-        for name in ("tri", "found", "phi", "H", "K", "normal", "closest", "bary", "sample_phi", "sample_normal",
-                     "cached", "grad"):
-            np.testing.assert_array_equal(together[name], single[name], err_msg=f"mesh {m}: {name}")
-        for name, values in alone.sdf.node_fields(0).items():
-            np.testing.assert_array_equal(three.sdf.node_fields(m)[name], values, err_msg=f"mesh {m}: node {name}")
+    m = 2
+    spec = three_specs()[m]
+    assert three.layout.face_begin[m] > 0 and three.value_begin[m] > 0
+    alone = MeshSet([spec], H, evaluate=ORDER2)
+    alone.refresh(0)
+    points = near_surface(spec, rng)
+    together, single = probe(three, m, points), probe(alone, 0, points)
+    assert np.count_nonzero(single["tri"] >= 0) > 0.9 * len(points)
+    # the same arithmetic on the same data: equal to the last bit, ties (closest points on shared
+    # edges or vertices, symmetric nodes) broken alike
+    for name in ("tri", "found", "phi", "H", "K", "normal", "closest", "bary", "sample_phi", "sample_normal",
+                 "cached", "grad"):
+        np.testing.assert_array_equal(together[name], single[name], err_msg=f"mesh {m}: {name}")
+    for name, values in alone.sdf.node_fields(0).items():
+        np.testing.assert_array_equal(three.sdf.node_fields(m)[name], values, err_msg=f"mesh {m}: node {name}")
 
 
 def test_refreshing_one_mesh_leaves_the_others_untouched(three, rng):

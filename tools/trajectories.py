@@ -21,8 +21,11 @@ roll: one particle rolls down a solid cylinder (h/R = 0.2). The map and particle
 drop: the rigid sphere (R = 0.1 m, density 500) dropped into a block of water; per method the height y(t)
   of its body frame (SolidSet.pose: for an analytic sphere, its centre's displacement from the start),
   its lowest and final value, the largest and mean |y - y_ref| over the run (/ particle radius r) with the
-  reference density_maps:50 (the first density-map entry of --methods), and the boundary phase's ms
-  per step.
+  reference density_maps:50 (the first density-map entry of --methods), the time until |y - y_ref| first
+  exceeds r, the same two gaps up to --window seconds, and the boundary phase's ms per step.
+  The flow is chaotic once the sphere nears the floor, so the default methods run the reference twice: the
+  second run ("rerun") differs from the first only by the order in which threads add float atomics, and its
+  gap is the floor below which no method can be told apart from the reference. --paths writes every y(t).
 """
 import argparse
 import csv
@@ -46,8 +49,8 @@ DEFAULT_METHODS = {"slide": ["tube_maps", "tube_maps:0", "density_maps:50", "den
                              "akinci"],
                    "roll": ["tube_maps", "tube_maps:0", "density_maps:50", "density_maps:8", "volume_maps:16",
                             "akinci"],
-                   "drop": ["density_maps:50", "tube_maps", "density_maps:8", "volume_maps:16", "volume_maps:8",
-                            "akinci"]}
+                   "drop": ["density_maps:50", "density_maps:50", "tube_maps", "density_maps:8", "volume_maps:16",
+                            "volume_maps:8", "akinci"]}
 INCLINE_DEG = 20.0
 CAPSULE_HALF_LENGTH = 1.5
 
@@ -161,6 +164,17 @@ def drop_path(scene):
     return np.array(t), np.array(y), sim.timings["boundary"] / steps, wall / steps
 
 
+def write_paths(path, paths):
+    """One CSV of every method's sphere height y(t), on the reference's times (linear interpolation)."""
+    labels = list(paths)
+    t_ref = paths[labels[0]][0]
+    columns = [np.interp(t_ref, *paths[label]) for label in labels]
+    with open(path, "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["t", *labels])
+        writer.writerows(zip(t_ref, *columns))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("experiment", choices=list(SCENES))
@@ -168,7 +182,9 @@ def main(argv=None):
     ap.add_argument("--precision", default=None, help="f64 for slide/roll, f32 for drop by default")
     ap.add_argument("--settle", type=float, default=0.3, help="slide: seconds left out at the start")
     ap.add_argument("--end-time", type=float, default=None, help="simulation.end_time override")
+    ap.add_argument("--window", type=float, default=0.5, help="drop: seconds of the plunge the windowed gaps cover")
     ap.add_argument("--csv", default=None)
+    ap.add_argument("--paths", default=None, help="drop: CSV of every method's y(t)")
     args = ap.parse_args(argv)
     precision = args.precision or ("f32" if args.experiment == "drop" else "f64")
     runtime.init(arch="cpu", precision=precision)
@@ -176,8 +192,11 @@ def main(argv=None):
     extra = [f"simulation.end_time={args.end_time}"] if args.end_time else []
     rows = []
     reference = None
+    seen = set()
     for spec in args.methods or DEFAULT_METHODS[args.experiment]:
         label, boundary = boundary_of(spec)
+        label += " (rerun)" if spec in seen else ""
+        seen.add(spec)
         if boundary["method"] not in METHODS:
             print(f"skipped {spec}: boundary.method {boundary['method']!r} is not in this build", flush=True)
             continue
@@ -197,12 +216,21 @@ def main(argv=None):
     if args.experiment == "drop" and reference is not None:
         ref_label, t_ref, y_ref = reference
         r = load("drop", {}, precision).simulation.particle_radius
+        paths = {}
         for label, row in rows:
             t, y = row.pop("_path")
+            paths[label] = (t, y)
             common = (t >= t_ref[0]) & (t <= t_ref[-1])
-            gap = np.abs(y[common] - np.interp(t[common], t_ref, y_ref)) / r
+            tc = t[common]
+            gap = np.abs(y[common] - np.interp(tc, t_ref, y_ref)) / r
+            early = tc <= args.window
             row[f"max |y - y({ref_label})| / r"] = gap.max()
             row["mean |y - y_ref| / r"] = gap.mean()
+            row[f"max gap / r, t <= {args.window:g} s"] = gap[early].max()
+            row[f"mean gap / r, t <= {args.window:g} s"] = gap[early].mean()
+            row["within r until (s)"] = float(tc[np.argmax(gap > 1.0)]) if (gap > 1.0).any() else float(tc[-1])
+        if args.paths:
+            write_paths(args.paths, paths)
     else:
         for _, row in rows:
             row.pop("_path", None)
