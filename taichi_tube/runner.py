@@ -26,9 +26,13 @@ from taichi_tube.config import ConfigError
 from taichi_tube.io.vtk import RIGID_BODIES_CSV, OutputDirectory, OutputDirectoryError, write_manifest
 from taichi_tube.sim import Simulation
 from taichi_tube.solids.rigid import CSV_COLUMNS
+from taichi_tube.sph.wall_pressure import WallPressure
 
-EXPORT_NAMES = {"velocity": "v", "density": "rho", "pressure": "pressure", "rho_b": "rho_b",
-                "grad_rho_b": "grad_rho_b"}
+# Output field -> particle field. ``pressure`` is exported wall-corrected (sph/wall_pressure.py: next to a
+# wall the solver's own pressure is not the pressure there; users read loads from this one), the solver's
+# own as ``solver_pressure``.
+EXPORT_NAMES = {"velocity": "v", "density": "rho", "pressure": "pressure", "solver_pressure": "pressure",
+                "rho_b": "rho_b", "grad_rho_b": "grad_rho_b"}
 
 
 @dataclass
@@ -55,15 +59,22 @@ class _Exporter:
         soft = sim.parts.soft
         self.tets = ([out.mesh_series(f"tets_{name}", cell_type="tetra") for name in soft.names]
                      if cfg.tets and soft is not None else [])
+        self.wall_pressure = None              # no solid, no wall: the solver's pressure is exported as it is
+        if "pressure" in self.fields and sim.parts.solids.num_solids:
+            self.wall_pressure = WallPressure(sim.particles, sim.parts.grid, sim.parts.boundary,
+                                              sim.scene.simulation.gravity)
         self.frames = 0
 
     def write(self):
         sim = self.sim
-        if "pressure" in self.fields:
+        if {"pressure", "solver_pressure"} & set(self.fields):
             sim.pressure_for_export()
         names = ["x"] + [EXPORT_NAMES[f] for f in self.fields]
         data = sim.particles.to_numpy(names)
-        self.fluid.write_frame(sim.time, data.pop("x"), {f: data[EXPORT_NAMES[f]] for f in self.fields})
+        point_data = {f: data[EXPORT_NAMES[f]] for f in self.fields}
+        if self.wall_pressure is not None:
+            point_data["pressure"] = self.wall_pressure.compute()
+        self.fluid.write_frame(sim.time, data.pop("x"), point_data)
         self._write_solids()
         if self.bodies is not None:
             self.bodies.append(sim.parts.rigid.csv_rows(sim.time))

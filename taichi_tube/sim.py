@@ -38,6 +38,15 @@ from taichi_tube.sph.neighbors import NeighborOverflow
 RELAX_DAMPING = 0.9        # velocity kept per settling step: terminal speed 10 g dt, e-fold time 10 dt
 
 
+def restart_key(scene) -> str:
+    """What a scene's built solver objects depend on beyond its fluid and time stepping: scenes with
+    equal keys can share one Simulation (:meth:`Simulation.restart`)."""
+    kept = scene.model_dump(mode="json", include={"solids", "boundary", "simulation"})
+    for key in ("time_step", "end_time", "relax_steps"):
+        kept["simulation"].pop(key)
+    return repr((kept, scene.domain_bounds()))
+
+
 class SimulationError(RuntimeError):
     """The simulation cannot go on (a non-finite value, a blown-up particle)."""
 
@@ -139,6 +148,33 @@ class Simulation:
         self.parts.boundary.reset_leak_counts()
         self.timings.clear()
         self.skipped.append(f"initial state: {steps} damped settling steps before t = 0 (v *= {RELAX_DAMPING} after each)")
+
+    def restart(self, scene) -> None:
+        """Start again from ``scene``'s initial state (its settling steps included) with the solver objects
+        already built, compiled kernels and all (the stress suite runs several scenes on one build). ``scene``
+        may differ from the built one only in name, fluid, time stepping, end time, settling steps and
+        output, and have at most as many particles; solids with a state of their own (dynamic, soft,
+        deforming) are not reset, so a scene with any is refused."""
+        if self.parts.rigid is not None or self.parts.soft is not None or self.parts.deforming is not None:
+            raise ValueError("restart: the scene has dynamic, soft or deforming solids, whose state a restart "
+                             "does not reset; build a new Simulation")
+        if restart_key(scene) != restart_key(self.scene):
+            raise ValueError(f"restart: scene {scene.name!r} differs from the built {self.scene.name!r} in more than "
+                             f"its fluid and time stepping (solids, boundary, particle radius, solver or domain); "
+                             f"build a new Simulation")
+        x, v, _ = scene_builder.initial_particles(scene)
+        if len(x) > self.particles.n_max:
+            raise ValueError(f"restart: scene {scene.name!r} has {len(x)} particles, the built one room for "
+                             f"{self.particles.n_max}; build the larger scene first")
+        self.particles.from_numpy(x, v)          # zeroes every other per-particle field, warm start included
+        self.scene = scene
+        ts = scene.simulation.time_step
+        self.time, self.steps, self.dt, self.last_dt, self.max_speed = 0.0, 0, ts.initial, ts.initial, 0.0
+        self.counters.clear()
+        self.timings.clear()
+        self.parts.boundary.reset_leak_counts()
+        self.skipped = list(self.parts.skipped)
+        self.relax(scene.simulation.relax_steps)
 
     def step(self) -> float:
         """Advance by one time step; returns the step size used."""

@@ -168,7 +168,8 @@ METHOD_KEYS = {"order": ("tube_maps",), "quadrature_nodes": ("density_maps", "vo
                 "map_interpolation": ("density_maps",)}
 
 
-OutputField = Literal["velocity", "density", "pressure", "rho_b", "grad_rho_b"]
+# pressure: wall-corrected (sph/wall_pressure.py), solver_pressure: the solver's own (runner.py EXPORT_NAMES)
+OutputField = Literal["velocity", "density", "pressure", "solver_pressure", "rho_b", "grad_rho_b"]
 
 
 class OutputConfig(ConfigModel):

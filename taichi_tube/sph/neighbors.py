@@ -188,16 +188,23 @@ class NeighborGrid:
         """Call ``task(i, j, x - x_j, ret)`` for every binned point j with |x - x_j| < h, for a point x
         that need not be one of them (fluid particle i against a grid built over boundary particles);
         valid after :meth:`build`. Exact for any x: cells clamp to the grid on both sides."""
+        self.for_all_within(i, x, 1, task, ret)
+
+    @ti.func
+    def for_all_within(self, i, x, cells: ti.template(), task: ti.template(), ret: ti.template()):
+        """:meth:`for_all_near` out to ``cells`` h (a compile-time int): ``task(i, j, x - x_j, ret)`` for
+        every binned point j with |x - x_j| < cells h, at the positions of the last :meth:`build` (a
+        point that close lies at most ``cells`` cells away on each axis, clamping included)."""
         c = self._cell_of(x)
-        z0 = ti.max(c[2] - 1, 0)
-        z1 = ti.min(c[2] + 1, self.res[2] - 1)
-        h2 = self.h * self.h
-        for cx in range(ti.max(c[0] - 1, 0), ti.min(c[0] + 2, self.res[0])):
-            for cy in range(ti.max(c[1] - 1, 0), ti.min(c[1] + 2, self.res[1])):
+        z0 = ti.max(c[2] - cells, 0)
+        z1 = ti.min(c[2] + cells, self.res[2] - 1)
+        reach2 = (cells * self.h) ** 2
+        for cx in range(ti.max(c[0] - cells, 0), ti.min(c[0] + cells + 1, self.res[0])):
+            for cy in range(ti.max(c[1] - cells, 0), ti.min(c[1] + cells + 1, self.res[1])):
                 for k in range(self.cell_start[self._linear(cx, cy, z0)],
                                self.cell_start[self._linear(cx, cy, z1) + 1]):
                     d = x - self._sorted_x[k]
-                    if d.dot(d) < h2:
+                    if d.dot(d) < reach2:
                         task(i, self.sorted_index[k], d, ret)
 
     # ------------------------------------------------------------------ internals
