@@ -33,7 +33,8 @@ from taichi_tube import runtime  # noqa: E402
 def main(argv=None):
     from taichi_tube.stress import scenes
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", nargs="+", metavar="NAME", choices=list(scenes.BY_NAME), help="scenes to run (default: all)")
+    ap.add_argument("--only", nargs="+", metavar="NAME", choices=list(scenes.BY_NAME),
+                    help="scenes to run (default: all)")
     ap.add_argument("--list", action="store_true", help="print the scene names and exit")
     ap.add_argument("--size", choices=("full", "ci"), default="full")
     ap.add_argument("--steps", type=int, help="steps per scene instead of its end time")
@@ -65,7 +66,8 @@ def main(argv=None):
     if args.csv:
         args.csv.mkdir(parents=True, exist_ok=True)
         for r in results:
-            (args.csv / f"{r.name}_energy.csv").write_text("t_s,energy_J\n" + "".join(f"{t:.6g},{e:.9g}\n" for t, e in r.energy))
+            rows = "".join(f"{t:.6g},{e:.9g}\n" for t, e in r.energy)
+            (args.csv / f"{r.name}_energy.csv").write_text("t_s,energy_J\n" + rows)
     return 0
 
 

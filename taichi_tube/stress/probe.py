@@ -57,8 +57,8 @@ class StressProbe:
                 self.stats[1] += 1.0
 
     def measure(self, thin=None) -> tuple[dict, np.ndarray, np.ndarray]:
-        """(STATS by name, particles inside each solid, deepest phi per solid) now; ``thin``: a thin wall's (centre, unit normal
-        toward the far side, half thickness) or None (beyond = 0)."""
+        """(STATS by name, particles inside each solid, deepest phi per solid) now; ``thin``: a thin wall's
+        (centre, unit normal toward the far side, half thickness) or None (beyond = 0)."""
         c, n, half = thin if thin is not None else (np.zeros(3), np.zeros(3), 0.0)
         self._measure(int(thin is not None), ti.Vector(list(map(float, c))), ti.Vector(list(map(float, n))),
                       float(half))

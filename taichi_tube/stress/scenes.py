@@ -25,7 +25,7 @@ class StressScene:
     name: str
     file: str                          # in configs/stress/
     overrides: tuple = ()              # key.path=value, as --set
-    thin: str | None = None            # a solid wall thinner than a particle radius dividing the tank: fluid beyond it leaked
+    thin: str | None = None            # a box solid thinner than r dividing the tank: fluid beyond it leaked
 
 
 def _dam(dt_ms, cfl):

@@ -145,7 +145,8 @@ def table(results) -> str:
         rows.append([fmt.format(**values) for _, fmt in COLUMNS])
     widths = [max(len(row[k]) for row in rows) for k in range(len(COLUMNS))]
     lines = ["  ".join(v.rjust(w) for v, w in zip(row, widths)) for row in rows]
-    lines += ["", "energy (E - E0) / (M U^2 / 2) at " + ", ".join(f"{f:g} T" for f in ENERGY_POINTS) + " (T: run length)"]
+    points = ", ".join(f"{f:g} T" for f in ENERGY_POINTS)
+    lines += ["", f"energy (E - E0) / (M U^2 / 2) at {points} (T: run length)"]
     name_width = max(len(r.name) for r in results)
     lines += [f"{r.name:<{name_width}}  " + "  ".join(f"{r.energy_change(f):+8.4f}" for f in ENERGY_POINTS)
               for r in results]
