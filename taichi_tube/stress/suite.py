@@ -11,7 +11,9 @@ from taichi_tube.sim import Simulation, SimulationError, restart_key
 from taichi_tube.stress import scenes as stress_scenes
 from taichi_tube.stress.probe import StressProbe
 
-RUNAWAY_RATIO = 2.0      # max |v| beyond this many speed scales: a runaway (no splash gets there)
+# max |v| beyond this many speed scales: a runaway. A particle's own fall gives at most U; impacts pass energy
+# on into jets (dam breaks' run-up at CFL 0.4: 2.4-2.6 U at full size), but 3 U is 9x a particle's share of it.
+RUNAWAY_RATIO = 3.0
 ENERGY_POINTS = (0.25, 0.5, 0.75, 1.0)   # fractions of the run at which the table shows the energy
 
 
