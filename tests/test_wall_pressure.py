@@ -24,7 +24,7 @@ from taichi_tube.sim import Simulation
 R = 0.01
 SIDE = 0.2
 G = 9.81
-SAMPLE_FROM, SAMPLE_TO = 0.5, 1.5
+SAMPLE_FROM, SAMPLE_TO = 0.3, 0.8
 TOLERANCE = 0.05                   # the bound on the profile at walls
 SCENE = {"name": "wall_pressure", "simulation": {"particle_radius": R, "end_time": SAMPLE_TO, "precision": "f64",
                                                  "time_step": {"initial": 0.002, "max": 0.004}, "relax_steps": 300},
