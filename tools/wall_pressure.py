@@ -2,11 +2,12 @@
 wall-corrected one (taichi_tube/sph/wall_pressure.py) against rho0 |g| depth, in a table and a PNG.
 
     python tools/wall_pressure.py [configs/stress/column_box.yaml] [--set KEY.PATH=VALUE ...]
-                                  [--settle 1.0] [--window 1.0] [--every 0.05] [--png PATH]
+                                  [--settle 1.0] [--window 1.0] [--every 0] [--png PATH]
 
 The scene runs its settling steps, then --settle seconds, then --window seconds in which every --every
-seconds the solver's pressure p_i (kappa_i rho_i^2 / rho0) and the export's p~_i are taken with the
-positions they were evaluated at. Depth: below the free surface, the top particle's height plus r
+seconds (0: every step; the solver's pressure alternates by about 5 % from one step to the next, so an
+interval of an even number of steps is biased) the solver's pressure p_i (kappa_i rho_i^2 / rho0) and
+the export's p~_i are taken with the positions they were evaluated at. Depth: below the free surface, the top particle's height plus r
 (along -g). Wall particles: rho_B > 0 (the boundary reaches them), interior: rho_B = 0. Per depth bin of
 one particle diameter: the count and the mean ratio to rho0 |g| depth of each (averaged over the samples),
 the last frame in the PNG (points) with the binned means (lines). f64.
@@ -95,7 +96,7 @@ def main(argv=None):
     ap.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE")
     ap.add_argument("--settle", type=float, default=1.0, help="seconds after the settling steps before sampling")
     ap.add_argument("--window", type=float, default=1.0, help="seconds of sampling")
-    ap.add_argument("--every", type=float, default=0.05, help="seconds between samples")
+    ap.add_argument("--every", type=float, default=0.0, help="seconds between samples (0: every step)")
     ap.add_argument("--png", type=pathlib.Path, default=pathlib.Path("wall_pressure.png"))
     args = ap.parse_args(argv)
     runtime.init(arch="cpu", precision="f64")
@@ -108,7 +109,8 @@ def main(argv=None):
           f"t = {args.settle:g}..{args.settle + args.window:g} s; ratios to rho0 |g| depth of the bin's mean pressure")
     print(f"{'depth m':>8}{'wall n':>8}{'solver':>9}{'exported':>10}{'inner n':>9}{'interior':>10}")
     for mid, n_wall, solver, exported, n_inner, inner in rows:
-        print(f"{mid:8.3f}{n_wall:8.1f}{solver:9.3f}{exported:10.3f}{n_inner:9.1f}{inner:10.3f}")
+        near = "  within h of the surface: its particles miss neighbours above" if mid < scene.support_radius else ""
+        print(f"{mid:8.3f}{n_wall:8.1f}{solver:9.3f}{exported:10.3f}{n_inner:9.1f}{inner:10.3f}{near}")
     plot(samples, rows, hydro_per_depth, args.png, f"{scene.name}: pressure against depth, t = "
          f"{args.settle + args.window:g} s (lines: bin means over {len(samples)} samples)")
     print(f"plot: {args.png}")
