@@ -7,8 +7,8 @@ has the particle's own kappa alone where a fluid pair has kappa_i + kappa_j, and
 sum_j V grad W_ij = -grad rho_B,i (a full support at rest density) particle i's own kappa cancels from
 its acceleration altogether. The layer the boundary reaches carries the wall's load correctly (the
 tank's force equals the fluid's weight, tests/test_boundary_physics.py), but with a kappa that is not
-the pressure there: in a column at rest it reads 1.5-1.9 rho0 g depth at faces and edges and the next
-layer about 0.9 (tools/wall_pressure.py; SPlisHSPlasH reads the same). Beyond the boundary's reach the
+the pressure there: in a column at rest it reads 1.55 rho0 g depth at faces, 1.9 at edges, 2.3 in corners,
+and the next layer about 0.87 (tests/test_wall_pressure.py; SPlisHSPlasH reads the same). Beyond the boundary's reach the
 field is hydrostatic within a few per cent.
 
 The estimate (Adami, Hu & Adams 2012, Eq. 27, with the wall's acceleration zero): at rest the Euler
