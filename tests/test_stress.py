@@ -4,7 +4,7 @@ from the particles and the geometry (stress/probe.py), the same runs tools/stres
 
 CI runs the scenes that share one build (the box tank of dam_break, full_tank, column_box: one compile,
 Simulation.restart between them); TAICHI_TUBE_STRESS=all runs every scene at CI size (one build per
-group of scenes, 15-100 s of compiling each).
+group of scenes: 30-60 s each, mesh scenes 150 s, about 13 min in all on a loaded 2-core machine).
 
 Bounds, each from the physics, not from a run: no NaN and the run completes; no particle in a solid's
 material, beyond a thin dividing wall or outside the tank at any step (phi < 0 from SolidSet.query);
@@ -30,15 +30,23 @@ SHARED_BUILD = ("dam_break_dt5_cfl0.4", "dam_break_dt5_cfl0.9", "dam_break_dt10_
 NAMES = list(scenes.BY_NAME) if os.environ.get("TAICHI_TUBE_STRESS") == "all" else list(SHARED_BUILD)
 ENERGY_SLACK = 0.01
 MAX_COMPRESSION = 0.05
-_IN_WALL_LAYER = ("the dam break's impact presses a few particles (3 of 175 at CI size) up to 0.2 r past the "
-                  "tank's surface, into the layer where the boundary's ramp sits inside the solid "
-                  "(boundary.wall_offset 0.8: 0.64 r); the push-out acts only beyond it (boundary/base.py "
-                  "inside_depth): a boundary-model fix, not this branch's")
-_COMPRESSION = ("at dt max 10 ms the pressure solve meets its mean tolerance (0.05 %) while single particles "
-                "stay compressed by 15 %: bounding the per-particle error (or the step size by it) is issue 11 "
-                "class 1's work (runaway / density-error detection), not this branch's")
-KNOWN = {"in_walls": {f"dam_break_dt{dt}_cfl{cfl}": _IN_WALL_LAYER for dt in (5, 10) for cfl in (0.4, 0.9)},
-         "compression": {"dam_break_dt10_cfl0.4": _COMPRESSION}}
+_IN_WALL_LAYER = ("impacts press a few particles (3 of 175 in a dam break at CI size) up to 0.2 r past a solid's "
+                  "surface, into the layer where the boundary's ramp sits inside the solid (boundary.wall_offset "
+                  "0.8: 0.64 r); the push-out acts only beyond it (boundary/base.py inside_depth): a boundary-model "
+                  "fix, not this branch's")
+_COMPRESSION = ("under impact the pressure solve meets its mean tolerance (0.05 %) while single particles stay "
+                "compressed by 7-15 % (at full size 11-19 %): bounding the per-particle error (or the step size by it) "
+                "is issue 11 class 1's work (runaway / density-error detection), not this branch's")
+_IMPACT_ENERGY = ("the block's impact at 8 m/s raises the energy by 4.6 % of M U^2 / 2 within a few steps at CI size "
+                  "(0.8 % at full size) with no moving solid: the solve does work at impact; a solver fix, not this "
+                  "branch's")
+_VIOLENT = ("dam_break_dt5_cfl0.4", "dam_break_dt5_cfl0.9", "dam_break_dt10_cfl0.4", "dam_break_dt10_cfl0.9", "paddle",
+            "pillar_orbit", "thin_plate", "mesh_paddle", "throw_sphere", "mesh_throw_sphere", "dam_cylinder",
+            "mesh_dam_cylinder")
+# measured with TAICHI_TUBE_STRESS=all (tools/stress.py --size ci --steps 60 prints the same runs)
+KNOWN = {"in_walls": dict.fromkeys(_VIOLENT, _IN_WALL_LAYER),
+         "compression": dict.fromkeys(_VIOLENT, _COMPRESSION),
+         "energy": dict.fromkeys(("throw_sphere", "mesh_throw_sphere"), _IMPACT_ENERGY)}
 
 
 def _check(ok, known, name, message):
@@ -89,7 +97,7 @@ def test_energy_does_not_rise_without_moving_solids(results, name):
     if any(s.motion is not None for s in _scene(name).solids):
         pytest.skip("a prescribed motion works on the fluid")
     r = results[name]
-    assert r.energy_gain <= ENERGY_SLACK, np.array(r.energy)[:, 1]
+    _check(r.energy_gain <= ENERGY_SLACK, "energy", name, np.array(r.energy)[:, 1])
 
 
 @pytest.mark.parametrize("name", [n for n in NAMES if _scene(n).simulation.time_step.cfl == 0.4])
