@@ -52,7 +52,7 @@ class Simulation:
         self.steps = 0
         ts = scene.simulation.time_step
         self.dt = ts.initial
-        self.last_dt = ts.initial      # the step size of the last step taken (pressure export)
+        self.last_dt = ts.initial      # the step size of the last step taken
         self.timings = defaultdict(float)
         self.counters = defaultdict(int)
         self.max_speed = 0.0
@@ -185,9 +185,8 @@ class Simulation:
 
     # ------------------------------------------------------------------ state for export
     def pressure_for_export(self):
-        """Pressure of the last step: its stiffness K = kappa dt^2 divided by that step's dt^2
-        (not the next step's, which adaptive stepping has already changed)."""
-        self.parts.solver.compute_pressure(self.last_dt)
+        """Pressure of the last step, from its stiffness kappa (sph/dfsph.py)."""
+        self.parts.solver.compute_pressure()
 
     def summary(self) -> dict:
         """The run in numbers, for the manifest. The two leak counts: ``pushed_out_particles``, the

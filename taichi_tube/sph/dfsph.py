@@ -10,9 +10,17 @@ The boundary is not a movable particle, so it adds no |grad|^2 term of its own t
 factor. Each application adds m_i kappa_i to ``boundary.pressure_weight[i]``: the force particle i
 exerts on the boundary over the step is pressure_weight_i grad rho_B_i (solids/coupling.py).
 
-Stiffness values are stored as K = kappa dt^2, which does not depend on the step size (for the
-divergence solver rho_adv is the rate times dt, so the same K = kappa_v dt^2). Each solver is
-warm-started with half of the last step's total K (Bender & Koschier 2017), then iterates.
+Each solver is warm-started with half of the last step's total stiffness (Bender & Koschier 2017),
+then iterates. The stored values are the ones that do not change with the step size, so an adaptive
+step can shrink without the warm start overshooting (the solvers only ever add stiffness, so an
+overshoot is never taken back):
+  density      kappa_i itself, the pressure p_i = kappa_i rho_i^2 / rho0: at rest it balances gravity
+               whatever dt is (kappa dt^2, SPlisHSPlasH's stored value, scales a hydrostatic pressure
+               by (dt_old / dt_new)^2 after a step-size change: 8x when dt falls 4x);
+  divergence   kappa_v,i dt, a velocity change (SPlisHSPlasH's stored value).
+As in SPlisHSPlasH only particles whose prediction from the current velocities needs the solver
+(compressed, or compressing) keep their warm start; the others start from zero, so a particle
+moving apart is not pushed by last step's pressure.
 """
 import taichi as ti
 
@@ -36,10 +44,10 @@ class DFSPH:
         real = runtime.real()
         n = particles.n_max
         self.factor = ti.field(real, n)          # DFSPH alpha_i [m^2]
-        self.rho_adv = ti.field(real, n)         # predicted rho_hat (density) or its rate (divergence)
-        self.stiffness = ti.field(real, n)       # K_i = kappa_i dt^2, summed over the step
-        self.stiffness_v = ti.field(real, n)     # K_v,i = kappa_v,i dt^2
-        self.increment = ti.field(real, n)       # this iteration's K or K_v
+        self.rho_adv = ti.field(real, n)         # the solver's source: stiffness increment = rho_adv alpha
+        self.stiffness = ti.field(real, n)       # kappa_i, summed over the step
+        self.stiffness_v = ti.field(real, n)     # kappa_v,i dt, summed over the step
+        self.increment = ti.field(real, n)       # this iteration's increment of either
         self.kappa = ti.field(real, n)           # the kappa being applied
         # Per-pair kernel values, computed once per step (list slot k of particle i): every
         # later pass of the step reads them instead of re-evaluating the kernel.
@@ -117,10 +125,12 @@ class DFSPH:
             stiffness[i] += k
 
     def _iterate(self, predict, stiffness, scale, dt, tolerance, max_iterations, min_iterations):
-        """Warm start, then predict / correct until the average error is within tolerance."""
+        """Warm start, then predict / correct until the average error is within tolerance; the
+        applied kappa is scale * stiffness."""
         n = max(self.p.num_active, 1)
         if self.cfg.warm_start:
-            self._halve(stiffness)
+            predict(dt)
+            self._warm_start(stiffness)
             self._apply(stiffness, scale, dt)
         else:
             stiffness.fill(0)
@@ -135,47 +145,51 @@ class DFSPH:
         return iterations
 
     @ti.kernel
-    def _halve(self, stiffness: ti.template()):
+    def _warm_start(self, stiffness: ti.template()):
+        """Half the last step's stiffness where the prediction without it needs the solver, else 0."""
         for i in range(self.p.n[None]):
-            stiffness[i] *= 0.5
+            stiffness[i] = 0.5 * stiffness[i] if self.rho_adv[i] > 0.0 else 0.0
 
     # ------------------------------------------------------------------ density solver
     @ti.kernel
     def _predict_density(self, dt: float):
-        """rho_adv = max(rho_hat*, 1) - 1, the predicted compression (never tension)."""
+        """The predicted compression max(rho_hat*, 1) - 1 (never tension), summed as the error;
+        rho_adv = compression / dt^2, so rho_adv alpha is a kappa."""
         self.error_sum[None] = 0.0
         for i in range(self.p.n[None]):
             predicted = self.p.rho[i] / self.p.rho0 + dt * self._density_rate(i)
-            self.rho_adv[i] = ti.max(predicted, 1.0) - 1.0
-            self.error_sum[None] += self.rho_adv[i]
+            compression = ti.max(predicted, 1.0) - 1.0
+            self.rho_adv[i] = compression / (dt * dt)
+            self.error_sum[None] += compression
 
     def solve_density(self, dt: float) -> int:
         """Correct velocities so that the predicted density is rho0 (average error <= max_error %)."""
-        self.last_iterations = self._iterate(self._predict_density, self.stiffness, 1.0 / (dt * dt), dt,
+        self.last_iterations = self._iterate(self._predict_density, self.stiffness, 1.0, dt,
                                              self.cfg.max_error * 0.01, self.cfg.max_iterations, MIN_ITERATIONS)
         return self.last_iterations
 
     # ------------------------------------------------------------------ divergence solver
     @ti.kernel
     def _predict_divergence(self, dt: float):
-        """rho_adv = max(D rho_hat / Dt, 0) dt for particles with enough neighbours."""
+        """rho_adv = max(D rho_hat / Dt, 0) for particles with enough neighbours (rho_adv alpha is
+        a kappa_v dt)."""
         self.error_sum[None] = 0.0
         for i in range(self.p.n[None]):
             rate = 0.0 * self.p.rho[i]
             if self.grid.num_neighbors[i] >= MIN_NEIGHBORS_DIVERGENCE:
                 rate = ti.max(self._density_rate(i), 0.0)
-            self.rho_adv[i] = rate * dt
+            self.rho_adv[i] = rate
             self.error_sum[None] += rate
 
     def solve_divergence(self, dt: float) -> int:
         """Correct velocities so that D rho / Dt = 0 (average error <= max_error_v % per second)."""
-        self.last_iterations_v = self._iterate(self._predict_divergence, self.stiffness_v, 1.0 / (dt * dt), dt,
+        self.last_iterations_v = self._iterate(self._predict_divergence, self.stiffness_v, 1.0 / dt, dt,
                                                self.cfg.max_error_v * 0.01 / dt, self.cfg.max_iterations_v, 1)
         return self.last_iterations_v
 
     # ------------------------------------------------------------------ output
     @ti.kernel
-    def compute_pressure(self, dt: float):
+    def compute_pressure(self):
         """p_i = kappa_i rho_i^2 / rho0 (a_i = -sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij)."""
         for i in range(self.p.n[None]):
-            self.p.pressure[i] = self.stiffness[i] / (dt * dt) * self.p.rho[i] * self.p.rho[i] / self.p.rho0
+            self.p.pressure[i] = self.stiffness[i] * self.p.rho[i] * self.p.rho[i] / self.p.rho0
