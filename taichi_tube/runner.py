@@ -93,7 +93,14 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
     sim_cfg = scene.simulation
     runtime.init(arch=sim_cfg.arch, precision=sim_cfg.precision)
     t_build = time.perf_counter()
-    sim = Simulation(scene)
+    if sim_cfg.relax_steps:
+        log(f"settling the initial state: {sim_cfg.relax_steps} damped steps before t = 0")
+    settling = _progress(progress and sim_cfg.relax_steps > 0, sim_cfg.relax_steps, True)
+    try:
+        sim = Simulation(scene, relax_progress=None if settling is None else settling.update)
+    finally:
+        if settling is not None:
+            settling.close()
     build_seconds = time.perf_counter() - t_build
     end = sim_cfg.end_time if end_time is None else float(end_time)
     out = OutputDirectory(out_dir or scene.output_directory)

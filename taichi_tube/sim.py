@@ -43,7 +43,8 @@ class SimulationError(RuntimeError):
 class Simulation:
     """A scene's solver objects and its clock. Taichi must be initialised before construction."""
 
-    def __init__(self, scene):
+    def __init__(self, scene, relax_progress=None):
+        """``relax_progress``: None, or a callable given 1 after each settling step (a progress bar's update)."""
         self.scene = scene
         self.parts = scene_builder.build(scene)
         self.particles = self.parts.particles
@@ -58,7 +59,8 @@ class Simulation:
         self.max_speed = 0.0
         self.skipped = list(self.parts.skipped)
         self._sort_every = scene.simulation.sort_every
-        self.relax(scene.simulation.relax_steps)
+        self.relax(scene.simulation.relax_steps, relax_progress)
+        self._initial_fields()
 
     # ------------------------------------------------------------------ one step
     def _phase(self, name, fn, *args):
@@ -93,15 +95,29 @@ class Simulation:
         self.integrator.advect(dt)
         self.counters["pushed_out"] += self.parts.boundary.push_out()
 
-    def relax(self, steps: int) -> None:
+    def _initial_fields(self):
+        """rho, rho_B and the pressure of the state at t = 0 (frame 0, and the first step's warm
+        start): the first step's neighbour, boundary, density and pressure phases on it, without
+        moving anything (velocities restored, clock and counters untouched)."""
+        self._neighbors()
+        self.parts.boundary.update()
+        self.parts.solver.compute_density_and_factor()
+        v = self.particles.v.to_numpy()
+        self._forces(self.dt)
+        self.parts.solver.solve_density(self.dt)
+        self.particles.v.from_numpy(v)
+
+    def relax(self, steps: int, progress=None) -> None:
         """Settle the initial state before t = 0: ``steps`` steps at the maximum step size, each
         followed by v *= RELAX_DAMPING, so the fluid creeps into hydrostatic balance instead of
         falling into it. The initial lattice is not at rest against a wall: the blocks start 2r
         from their faces, a lattice layer rests about 1.1 r from a wall (boundary.wall_offset 0.8;
         the settled fluid's first layer about 0.7 r), and a lattice is looser than the fluid it
         becomes, so the fluid must sink into place. (Setting v = 0 after each step caps that at g dt per step:
-        too slow for a 300-step settling.) Initial velocities are restored afterwards; the clock,
-        counters and warm-start values start afresh. Every solid is held as at t = 0 and at rest: dynamic
+        too slow for a 300-step settling.) Initial velocities are restored afterwards (particles
+        are not re-sorted meanwhile, so each gets its own back); the clock, counters and the
+        divergence solver's warm start (a velocity change, and the velocities changed) start afresh;
+        the density solver's, a pressure that holds the settled fluid, is kept. Every solid is held as at t = 0 and at rest: dynamic
         bodies where they are configured, prescribed motions at their t = 0 pose with zero velocity,
         deforming meshes as at t = 0 (grids not refreshed, vertex velocities zero); the first step
         sets their velocities."""
@@ -112,11 +128,14 @@ class Simulation:
         p = self.particles
         v0 = p.v.to_numpy()
         dt = self.scene.simulation.time_step.max
+        sort_every, self._sort_every = self._sort_every, 0
         for _ in range(steps):
             self._one_step(dt, bodies_held=True)
             self.integrator.damp(RELAX_DAMPING)
+            if progress is not None:
+                progress(1)
+        self._sort_every = sort_every
         p.v.from_numpy(v0)
-        self.parts.solver.stiffness.fill(0)
         self.parts.solver.stiffness_v.fill(0)
         self.steps, self.time = 0, 0.0
         self.counters.clear()

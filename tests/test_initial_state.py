@@ -1,0 +1,99 @@
+"""The state at t = 0 (issue 11, class 11): frame 0 carries density, rho_B and pressure whether or
+not the scene settles first; the settling steps report their progress and give every particle its
+own initial velocity back."""
+import meshio
+import numpy as np
+import pytest
+
+from taichi_tube import load_scene
+from taichi_tube.runner import run
+from taichi_tube.sim import Simulation
+from taichi_tube.sph.kernel import cubic_w_np
+
+R = 0.02
+COLUMN = f"""
+simulation:
+  particle_radius: {R}
+  end_time: 1.0
+  time_step: {{initial: 0.004, max: 0.004}}
+  precision: f64
+  relax_steps: 0
+fluid:
+  blocks:
+    - {{min: [0.0, 0.0, 0.0], max: [0.4, 0.3, 0.4]}}
+solids:
+  - {{name: tank, shape: box, center: [0.2, 0.4, 0.2], half_extents: [0.2, 0.4, 0.2], container: true}}
+output: {{fps: 10, fields: [velocity, density, pressure, rho_b]}}
+"""
+
+
+def _scene(tmp_path, text, name="column"):
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(text)
+    return load_scene(path)
+
+
+def _frame0(out):
+    return meshio.read(sorted(out.glob("fluid_*.vtu"))[0])
+
+
+def test_frame_zero_has_the_initial_density_and_boundary_density(tmp_path):
+    """Without settling steps frame 0 used to hold rho = rho_B = 0. Expected rho for particles
+    farther than h from every wall: rho0 V sum_j W(x_i - x_j) summed by brute force over the
+    lattice (no boundary term); next to the floor rho_B > 0, in the interior rho_B = 0."""
+    scene = _scene(tmp_path, COLUMN)
+    out = tmp_path / "out"
+    run(scene, out_dir=out, steps=1, progress=False, log=lambda line: None)
+    frame = _frame0(out)
+    x, rho, rho_b = frame.points, frame.point_data["density"], frame.point_data["rho_b"]
+    h, rho0 = scene.support_radius, scene.fluid.density0
+    distance = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=-1)
+    expected = rho0 * scene.particle_volume * cubic_w_np(distance, h).sum(axis=1)
+    wall = np.minimum.reduce([x[:, 0], 0.4 - x[:, 0], x[:, 2], 0.4 - x[:, 2], x[:, 1]])
+    interior = wall > h
+    assert interior.sum() > 10
+    assert rho[interior] == pytest.approx(expected[interior], rel=1e-6)
+    assert np.all(rho_b[interior] == 0.0)
+    assert np.all(rho_b[x[:, 1] < 1.5 * scene.particle_diameter] > 0.0)      # the bottom layer sees the floor
+
+
+def test_frame_zero_pressure_after_settling_is_hydrostatic(tmp_path):
+    """After settling, frame 0 used to hold p = 0 (the warm start was reset). Interior particles
+    must carry about rho0 g depth, depth below the highest particle plus a radius: on average
+    within 25 % (the solver's own field reads 0.97-0.98 of hydrostatic in the interior, issue 11;
+    one particle's value scatters by tens of percent, the solver's tolerance is an average)."""
+    scene = _scene(tmp_path, COLUMN.replace("relax_steps: 0", "relax_steps: 100"))
+    out = tmp_path / "out"
+    run(scene, out_dir=out, steps=1, progress=False, log=lambda line: None)
+    frame = _frame0(out)
+    x, p = frame.points, frame.point_data["pressure"]
+    h = scene.support_radius
+    depth = x[:, 1].max() + scene.simulation.particle_radius - x[:, 1]
+    wall = np.minimum.reduce([x[:, 0], 0.4 - x[:, 0], x[:, 2], 0.4 - x[:, 2], x[:, 1]])
+    deep = (wall > h) & (depth > h)
+    assert deep.sum() > 5
+    hydrostatic = scene.fluid.density0 * 9.81 * depth[deep]
+    assert p[deep].mean() == pytest.approx(hydrostatic.mean(), rel=0.25)
+
+
+def test_settling_reports_progress(tmp_path):
+    scene = _scene(tmp_path, COLUMN.replace("relax_steps: 0", "relax_steps: 7"))
+    calls = []
+    Simulation(scene, relax_progress=calls.append)
+    assert calls == [1] * 7
+    lines = []
+    run(scene, out_dir=tmp_path / "out", steps=1, progress=False, log=lines.append)
+    assert any("7 damped steps" in line for line in lines)
+
+
+def test_settling_gives_each_particle_its_own_velocity_back(tmp_path):
+    """Two blocks thrown at each other along z, particles re-sorted every 2 steps: after the settling
+    steps each particle must again move with its own block."""
+    text = (COLUMN.replace("relax_steps: 0", "relax_steps: 6\n  sort_every: 2")
+            .replace("    - {min: [0.0, 0.0, 0.0], max: [0.4, 0.3, 0.4]}",
+                     "    - {min: [0.0, 0.0, 0.0], max: [0.4, 0.2, 0.16], velocity: [0.0, 0.0, 1.0]}\n"
+                     "    - {min: [0.0, 0.0, 0.24], max: [0.4, 0.2, 0.4], velocity: [0.0, 0.0, -1.0]}"))
+    sim = Simulation(_scene(tmp_path, text, "blocks"))
+    d = sim.particles.to_numpy(["x", "v"])
+    expected = np.where(d["x"][:, 2] < 0.2, 1.0, -1.0)       # the cell order is x-major: the
+    assert d["v"][:, 2] == pytest.approx(expected)           # sort interleaves blocks apart in z
