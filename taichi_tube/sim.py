@@ -30,6 +30,7 @@ import time
 from collections import defaultdict
 
 from taichi_tube import scene as scene_builder
+from taichi_tube.health import RunHealth
 from taichi_tube.sph.integrate import Integrator
 
 
@@ -37,7 +38,7 @@ RELAX_DAMPING = 0.9        # velocity kept per settling step: terminal speed 10 
 
 
 class SimulationError(RuntimeError):
-    """The simulation cannot go on (a non-finite value, a blown-up particle)."""
+    """The simulation cannot go on (a non-finite value, a runaway: taichi_tube/health.py)."""
 
 
 class Simulation:
@@ -58,9 +59,12 @@ class Simulation:
         self.counters = defaultdict(int)
         self.max_speed = 0.0
         self.skipped = list(self.parts.skipped)
+        self.health = RunHealth(scene, self.parts.motions)
         self._sort_every = scene.simulation.sort_every
         self.relax(scene.simulation.relax_steps, relax_progress)
         self._initial_fields()
+        if ts.adaptive:        # the first step obeys CFL too (a block thrown at 1000 m/s)
+            self.dt = min(ts.initial, self._next_dt(self.integrator.check()[0] or 0.0))
 
     # ------------------------------------------------------------------ one step
     def _phase(self, name, fn, *args):
@@ -150,6 +154,10 @@ class Simulation:
         self.max_speed = speed
         self.last_dt = dt
         self.dt = self._next_dt(speed)
+        runaway = self.health.after_step(self.steps, self.time, self.fluid_speed, self.solid_speed,
+                                         *self.integrator.density_errors())
+        if runaway is not None:
+            raise SimulationError(runaway)
         return dt
 
     def _one_step(self, dt, bodies_held=False):
@@ -172,12 +180,9 @@ class Simulation:
             self._phase("soft_surface", parts.soft.update_surfaces)
         self._phase("advect", self._advect, dt)
         speed, bad = self._phase("check", self.integrator.check)
-        if speed is not None and parts.rigid is not None:
-            speed = max(speed, parts.rigid.max_surface_speed())
-        if speed is not None and parts.deforming is not None and not bodies_held:
-            speed = max(speed, parts.deforming.max_surface_speed)
-        if speed is not None and parts.soft is not None and not bodies_held:
-            speed = max(speed, parts.soft.max_surface_speed())
+        self.fluid_speed, self.solid_speed = speed, self._solid_speed(bodies_held)
+        if speed is not None:
+            speed = max(speed, self.solid_speed)
         self.steps += 1
         self.time += dt
         if bad is not None:
@@ -186,6 +191,17 @@ class Simulation:
                                   f"{index}; the run is unstable: lower simulation.time_step.max or cfl, or "
                                   f"check the scene for overlapping solids")
         return speed
+
+    def _solid_speed(self, bodies_held):
+        """The fastest surface of the dynamic, deforming and soft solids (0 without them)."""
+        parts, speeds = self.parts, [0.0]
+        if parts.rigid is not None:
+            speeds.append(parts.rigid.max_surface_speed())
+        if parts.deforming is not None and not bodies_held:
+            speeds.append(parts.deforming.max_surface_speed)
+        if parts.soft is not None and not bodies_held:
+            speeds.append(parts.soft.max_surface_speed())
+        return max(speeds)
 
     def _next_dt(self, speed):
         ts = self.scene.simulation.time_step
@@ -237,5 +253,6 @@ class Simulation:
             "particles_near_boundary_last_step": int(self.parts.boundary.near_boundary[None]),
             "particles_inside_solids_at_end": inside,
             "particles_inside_solids_at_end_fraction": inside / max(particles, 1),
+            **self.health.summary(),
             **solids,
         }
