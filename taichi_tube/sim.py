@@ -35,6 +35,12 @@ from taichi_tube.sph.integrate import Integrator
 
 
 RELAX_DAMPING = 0.9        # velocity kept per settling step: terminal speed 10 g dt, e-fold time 10 dt
+# A scene without settling steps of its own whose fluid starts compressed by more than this
+# (lattice layers inside a wall's rest distance) settles AUTO_RELAX_STEPS steps before t = 0.
+# A lattice 2r off the walls starts below rest density; layers 1.1 r from a wall whose rest
+# distance is 1.75 r (wall_offset 0) start 24 % compressed at a face, 51 % in a corner.
+INITIAL_COMPRESSION_LIMIT = 0.05
+AUTO_RELAX_STEPS = 100
 
 
 class SimulationError(RuntimeError):
@@ -63,6 +69,7 @@ class Simulation:
         self._sort_every = scene.simulation.sort_every
         self.relax(scene.simulation.relax_steps, relax_progress)
         self._initial_fields()
+        self._settle_if_compressed()
         if ts.adaptive:        # the first step obeys CFL too (a block thrown at 1000 m/s)
             self.dt = min(ts.initial, self._next_dt(self.integrator.check()[0] or 0.0))
 
@@ -110,6 +117,23 @@ class Simulation:
         self._forces(self.dt)
         self.parts.solver.solve_density(self.dt)
         self.particles.v.from_numpy(v)
+
+    def _settle_if_compressed(self):
+        """Fluid sampled inside a wall's rest distance starts compressed and is thrown off the
+        wall in the first step (issue 11: a tank sampled 1.1 r from its walls reached 940 m/s or
+        overflowed its neighbour lists): without settling steps of its own such a scene settles
+        AUTO_RELAX_STEPS steps first, and says so."""
+        if self.scene.simulation.relax_steps > 0:
+            return
+        self.integrator.check()
+        compression, _ = self.integrator.density_errors()
+        if compression <= INITIAL_COMPRESSION_LIMIT:
+            return
+        self.skipped.append(f"initial state: the fluid started {100 * compression:.0f} % compressed (lattice points "
+                            f"inside a wall's rest distance): settled automatically; set simulation.relax_steps "
+                            f"to choose the settling, or move the fluid blocks off the walls")
+        self.relax(AUTO_RELAX_STEPS)
+        self._initial_fields()
 
     def relax(self, steps: int, progress=None) -> None:
         """Settle the initial state before t = 0: ``steps`` steps at the maximum step size, each

@@ -97,3 +97,29 @@ def test_settling_gives_each_particle_its_own_velocity_back(tmp_path):
     d = sim.particles.to_numpy(["x", "v"])
     expected = np.where(d["x"][:, 2] < 0.2, 1.0, -1.0)       # the cell order is x-major: the
     assert d["v"][:, 2] == pytest.approx(expected)           # sort interleaves blocks apart in z
+
+
+def test_fluid_sampled_inside_a_walls_rest_distance_settles_instead_of_blowing_up(tmp_path):
+    """Issue 11: a tank sampled 1.1 r from its walls. With wall_offset 0 a lattice layer reaches
+    rest density at 1.75 r from a face (brute-force lattice sum + Eq. 8 for a plane, below), so at
+    1.1 r it starts about 24 % compressed: the first step threw particles at 30 m/s. Such a scene
+    must settle first (and say so), then stay below free fall from its own depth, sqrt(2 g 0.3)."""
+    from taichi_tube.reference.ground_truth import rho_b_plane
+    from taichi_tube.sim import INITIAL_COMPRESSION_LIMIT
+    d, h = 2 * R, 4 * R
+    g = np.arange(-4, 5) * d
+    layer = np.stack(np.meshgrid(g, np.arange(5) * d, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    lattice = d ** 3 * cubic_w_np(np.linalg.norm(layer, axis=1), h).sum()
+    rest = lambda gap: lattice + float(np.ravel(rho_b_plane(gap * R, h))[0]) - 1.0     # noqa: E731
+    assert abs(rest(1.75)) < 0.01 and rest(1.1) > 0.2
+    text = (COLUMN.replace("min: [0.0, 0.0, 0.0], max: [0.4, 0.3, 0.4]",
+                           "min: [-0.018, -0.018, -0.018], max: [0.418, 0.3, 0.418]")       # layers 1.1 r off
+            .replace("solids:", "boundary: {method: tube_maps, wall_offset: 0.0}\nsolids:"))
+    scene = _scene(tmp_path, text, "close")
+    sim = Simulation(scene)
+    assert any("settled automatically" in line for line in sim.skipped)
+    rho = sim.particles.to_numpy(["rho"])["rho"]
+    assert rho.max() / scene.fluid.density0 - 1.0 < INITIAL_COMPRESSION_LIMIT
+    for _ in range(20):
+        sim.step()
+    assert sim.health.max_speed < np.sqrt(2 * 9.81 * 0.3)
