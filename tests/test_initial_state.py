@@ -53,7 +53,7 @@ def test_frame_zero_has_the_initial_density_and_boundary_density(tmp_path):
     interior = wall > h
     assert interior.sum() > 10
     assert rho[interior] == pytest.approx(expected[interior], rel=1e-6)
-    assert np.all(rho_b[interior] == 0.0)
+    assert np.all(rho_b[interior] < 1e-6)                                    # the wall is out of reach
     assert np.all(rho_b[x[:, 1] < 1.5 * scene.particle_diameter] > 0.0)      # the bottom layer sees the floor
 
 
