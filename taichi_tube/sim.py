@@ -145,8 +145,8 @@ class Simulation:
         too slow for a 300-step settling.) Initial velocities are restored afterwards (particles
         are not re-sorted meanwhile, so each gets its own back); the clock, counters and the
         divergence solver's warm start (a velocity change, and the velocities changed) start afresh;
-        the density solver's, a pressure that holds the settled fluid, is kept. Every solid is held as at t = 0 and at rest: dynamic
-        bodies where they are configured, prescribed motions at their t = 0 pose with zero velocity,
+        the density solver's, a pressure that holds the settled fluid, is kept. Every solid is
+        held as at t = 0 and at rest: dynamic bodies where they are configured, prescribed motions at their t = 0 pose with zero velocity,
         deforming meshes as at t = 0 (grids not refreshed, vertex velocities zero); the first step
         sets their velocities."""
         if steps <= 0:
