@@ -121,7 +121,16 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
         _prepare_output(scene, out, out_dir, start=False)
     runtime.init(arch=sim_cfg.arch, precision=sim_cfg.precision)
     t_build = time.perf_counter()
-    sim = Simulation(scene, relax=resume_from is None)
+    settle = sim_cfg.relax_steps if resume_from is None else 0     # a resumed run's state is the checkpoint's
+    if settle:
+        log(f"settling the initial state: {settle} damped steps before t = 0")
+    settling = _progress(progress and settle > 0, settle, True)
+    try:
+        sim = Simulation(scene, relax=resume_from is None,
+                         relax_progress=None if settling is None else settling.update)
+    finally:
+        if settling is not None:
+            settling.close()
     build_seconds = time.perf_counter() - t_build
     end = sim_cfg.end_time if end_time is None else float(end_time)
     if resume_from is None:

@@ -31,22 +31,32 @@ from collections import defaultdict
 
 from taichi_tube import scene as scene_builder
 from taichi_tube.config.resources import REST_NEIGHBORS
+from taichi_tube.health import RunHealth
 from taichi_tube.sph.integrate import Integrator
 from taichi_tube.sph.neighbors import NeighborOverflow
 
 
 RELAX_DAMPING = 0.9        # velocity kept per settling step: terminal speed 10 g dt, e-fold time 10 dt
+# A scene without settling steps of its own whose fluid starts compressed by more than this
+# (lattice layers inside a wall's rest distance) settles AUTO_RELAX_STEPS steps before t = 0.
+# A lattice 2r off the walls starts below rest density; layers 1.1 r from a wall whose rest
+# distance is 1.75 r (wall_offset 0) start 24 % compressed at a face, 51 % in a corner.
+INITIAL_COMPRESSION_LIMIT = 0.05
+AUTO_RELAX_STEPS = 100
 
 
 class SimulationError(RuntimeError):
-    """The simulation cannot go on (a non-finite value, a blown-up particle)."""
+    """The simulation cannot go on (a non-finite value, a runaway: taichi_tube/health.py)."""
 
 
 class Simulation:
     """A scene's solver objects and its clock. Taichi must be initialised before construction.
     ``relax=False`` skips the scene's settling steps (relax_steps)."""
 
-    def __init__(self, scene, relax: bool = True):
+    def __init__(self, scene, relax: bool = True, relax_progress=None):
+        """``relax``: False when a checkpoint's state replaces the initial one (taichi_tube/checkpoint.py): no
+        settling, no frame-0 fields; ``relax_progress``: None, or a callable given 1 after each settling step
+        (a progress bar's update)."""
         self.scene = scene
         self.parts = scene_builder.build(scene)
         self.particles = self.parts.particles
@@ -55,14 +65,19 @@ class Simulation:
         self.steps = 0
         ts = scene.simulation.time_step
         self.dt = ts.initial
-        self.last_dt = ts.initial      # the step size of the last step taken (pressure export)
+        self.last_dt = ts.initial      # the step size of the last step taken
         self.timings = defaultdict(float)
         self.counters = defaultdict(int)
         self.max_speed = 0.0
         self.skipped = list(self.parts.skipped)
+        self.health = RunHealth(scene, self.parts.motions)
         self._sort_every = scene.simulation.sort_every
-        if relax:             # False: a checkpoint's state replaces the initial one (taichi_tube/checkpoint.py)
-            self.relax(scene.simulation.relax_steps)
+        if relax:
+            self.relax(scene.simulation.relax_steps, relax_progress)
+            self._initial_fields()
+            self._settle_if_compressed()
+        if ts.adaptive:        # the first step obeys CFL too (a block thrown at 1000 m/s)
+            self.dt = min(ts.initial, self._next_dt(self.integrator.check()[0] or 0.0))
 
     # ------------------------------------------------------------------ one step
     def _phase(self, name, fn, *args):
@@ -109,16 +124,47 @@ class Simulation:
         self.integrator.advect(dt)
         self.counters["pushed_out"] += self.parts.boundary.push_out()
 
-    def relax(self, steps: int) -> None:
+    def _initial_fields(self):
+        """rho, rho_B and the pressure of the state at t = 0 (frame 0, and the first step's warm
+        start): the first step's neighbour, boundary, density and pressure phases on it, without
+        moving anything (velocities restored, clock and counters untouched)."""
+        self._neighbors()
+        self.parts.boundary.update()
+        self.parts.solver.compute_density_and_factor()
+        v = self.particles.v.to_numpy()
+        self._forces(self.dt)
+        self.parts.solver.solve_density(self.dt)
+        self.particles.v.from_numpy(v)
+
+    def _settle_if_compressed(self):
+        """Fluid sampled inside a wall's rest distance starts compressed and is thrown off the
+        wall in the first step (issue 11: a tank sampled 1.1 r from its walls reached 940 m/s or
+        overflowed its neighbour lists): without settling steps of its own such a scene settles
+        AUTO_RELAX_STEPS steps first, and says so."""
+        if self.scene.simulation.relax_steps > 0:
+            return
+        self.integrator.check()
+        compression, _ = self.integrator.density_errors()
+        if compression <= INITIAL_COMPRESSION_LIMIT:
+            return
+        self.skipped.append(f"initial state: the fluid started {100 * compression:.0f} % compressed (lattice points "
+                            f"inside a wall's rest distance): settled automatically; set simulation.relax_steps "
+                            f"to choose the settling, or move the fluid blocks off the walls")
+        self.relax(AUTO_RELAX_STEPS)
+        self._initial_fields()
+
+    def relax(self, steps: int, progress=None) -> None:
         """Settle the initial state before t = 0: ``steps`` steps at the maximum step size, each
         followed by v *= RELAX_DAMPING, so the fluid creeps into hydrostatic balance instead of
         falling into it. The initial lattice is not at rest against a wall: the blocks start 2r
         from their faces, a lattice layer rests about 1.1 r from a wall (boundary.wall_offset 0.8;
         the settled fluid's first layer about 0.7 r), and a lattice is looser than the fluid it
         becomes, so the fluid must sink into place. (Setting v = 0 after each step caps that at g dt per step:
-        too slow for a 300-step settling.) Initial velocities are restored afterwards; the clock,
-        counters and warm-start values start afresh. Every solid is held as at t = 0 and at rest: dynamic
-        bodies where they are configured, prescribed motions at their t = 0 pose with zero velocity,
+        too slow for a 300-step settling.) Initial velocities are restored afterwards (particles
+        are not re-sorted meanwhile, so each gets its own back); the clock, counters and the
+        divergence solver's warm start (a velocity change, and the velocities changed) start afresh;
+        the density solver's, a pressure that holds the settled fluid, is kept. Every solid is
+        held as at t = 0 and at rest: dynamic bodies where they are configured, prescribed motions at their t = 0 pose with zero velocity,
         deforming meshes as at t = 0 (grids not refreshed, vertex velocities zero); the first step
         sets their velocities."""
         if steps <= 0:
@@ -128,11 +174,14 @@ class Simulation:
         p = self.particles
         v0 = p.v.to_numpy()
         dt = self.scene.simulation.time_step.max
+        sort_every, self._sort_every = self._sort_every, 0
         for _ in range(steps):
             self._one_step(dt, bodies_held=True)
             self.integrator.damp(RELAX_DAMPING)
+            if progress is not None:
+                progress(1)
+        self._sort_every = sort_every
         p.v.from_numpy(v0)
-        self.parts.solver.stiffness.fill(0)
         self.parts.solver.stiffness_v.fill(0)
         self.steps, self.time = 0, 0.0
         self.counters.clear()
@@ -147,6 +196,10 @@ class Simulation:
         self.max_speed = speed
         self.last_dt = dt
         self.dt = self._next_dt(speed)
+        runaway = self.health.after_step(self.steps, self.time, self.fluid_speed, self.solid_speed,
+                                         *self.integrator.density_errors())
+        if runaway is not None:
+            raise SimulationError(runaway)
         return dt
 
     def _one_step(self, dt, bodies_held=False):
@@ -169,12 +222,9 @@ class Simulation:
             self._phase("soft_surface", parts.soft.update_surfaces)
         self._phase("advect", self._advect, dt)
         speed, bad = self._phase("check", self.integrator.check)
-        if speed is not None and parts.rigid is not None:
-            speed = max(speed, parts.rigid.max_surface_speed())
-        if speed is not None and parts.deforming is not None and not bodies_held:
-            speed = max(speed, parts.deforming.max_surface_speed)
-        if speed is not None and parts.soft is not None and not bodies_held:
-            speed = max(speed, parts.soft.max_surface_speed())
+        self.fluid_speed, self.solid_speed = speed, self._solid_speed(bodies_held)
+        if speed is not None:
+            speed = max(speed, self.solid_speed)
         self.steps += 1
         self.time += dt
         if bad is not None:
@@ -183,6 +233,17 @@ class Simulation:
                                   f"{index}; the run is unstable: lower simulation.time_step.max or cfl, or "
                                   f"check the scene for overlapping solids")
         return speed
+
+    def _solid_speed(self, bodies_held):
+        """The fastest surface of the dynamic, deforming and soft solids (0 without them)."""
+        parts, speeds = self.parts, [0.0]
+        if parts.rigid is not None:
+            speeds.append(parts.rigid.max_surface_speed())
+        if parts.deforming is not None and not bodies_held:
+            speeds.append(parts.deforming.max_surface_speed)
+        if parts.soft is not None and not bodies_held:
+            speeds.append(parts.soft.max_surface_speed())
+        return max(speeds)
 
     def _next_dt(self, speed):
         ts = self.scene.simulation.time_step
@@ -201,9 +262,8 @@ class Simulation:
 
     # ------------------------------------------------------------------ state for export
     def pressure_for_export(self):
-        """Pressure of the last step: its stiffness K = kappa dt^2 divided by that step's dt^2
-        (not the next step's, which adaptive stepping has already changed)."""
-        self.parts.solver.compute_pressure(self.last_dt)
+        """Pressure of the last step, from its stiffness kappa (sph/dfsph.py)."""
+        self.parts.solver.compute_pressure()
 
     def summary(self) -> dict:
         """The run in numbers, for the manifest. The two leak counts: ``pushed_out_particles``, the
@@ -235,5 +295,6 @@ class Simulation:
             "particles_near_boundary_last_step": int(self.parts.boundary.near_boundary[None]),
             "particles_inside_solids_at_end": inside,
             "particles_inside_solids_at_end_fraction": inside / max(particles, 1),
+            **self.health.summary(),
             **solids,
         }
