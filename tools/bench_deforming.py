@@ -10,9 +10,13 @@ Scenes (configs/, resized here; f32, cpu, Taichi threads 2):
               --triangles faces in all.
 Each at the particle radius that fills its fluid blocks with about --particles particles (a lattice
 of spacing 2r; the solids in the blocks take a few percent). Each is run twice: "deforming" as configured, "static" with every deformation
-removed (the meshes' grids built once). The settling steps are skipped (relax_steps 0): they hold the
-meshes still and would only add a start-up cost. After --warmup steps (kernels compiled), --steps steps
-are timed, best of --repeats; the geometry phase is split into "vertices" (deformer, velocities,
+removed (the meshes' grids built once). Every case first settles SETTLE_STEPS steps (relax_steps, the
+meshes held still, not timed), so that every version of the code times the same state: the pulsating
+sphere's lattice starts 26-31 % compressed next to the sphere, a start the simulator settles by itself
+since issue 11; unsettled, it is thrown off the sphere at 4-7 m/s and falls as a loose lattice that the
+pressure solver barely holds (3.3 iterations a step, reached mean compression 0.07-0.09 % against the
+0.05 % tolerance, where the same tank at rest takes 9-23 at 4k-11k particles). After --warmup steps
+(kernels compiled), --steps steps are timed, best of --repeats; the geometry phase is split into "vertices" (deformer, velocities,
 upload) and MeshSet.refresh's parts "sdf", "curvature" and "values" (DeformingMeshes keeps them).
 
 SPlisHSPlasH 2.19 (--no-splishsplash to skip): the deforming mesh at rest written to OBJ and given to
@@ -42,6 +46,7 @@ SCENES = {"pulsating": ROOT / "configs" / "pulsating_sphere_tank.yaml",
 PHASES = ("solids", "geometry", "neighbors", "boundary", "density", "divergence", "forces", "pressure", "advect",
           "check")
 SPLIT = ("vertices", "sdf", "curvature", "values")
+SETTLE_STEPS = 100           # sim.AUTO_RELAX_STEPS: what a compressed start gets without relax_steps
 
 
 def refine(procedural: dict, triangles: int) -> dict:
@@ -76,7 +81,7 @@ def scene_variants(name, particles, triangles):
     """{"deforming": dict, "static": dict} of the scene resized."""
     base = yaml.safe_load(SCENES[name].read_text())
     base["simulation"]["particle_radius"] = radius_for(base, particles)
-    base["simulation"]["relax_steps"] = 0
+    base["simulation"]["relax_steps"] = SETTLE_STEPS
     base["simulation"]["precision"] = "f32"
     meshes = [s for s in base["solids"] if s.get("shape") == "mesh" and "deformation" in s]
     for s in meshes:
