@@ -26,8 +26,11 @@ bodies where last step's force moved them), with fluid and bodies at one time be
 the frames and the trajectory CSV. Without dynamic solids the forces on solids are summed only on
 request (:meth:`Simulation.solid_forces`).
 """
+import math
 import time
 from collections import defaultdict
+
+import numpy as np
 
 from taichi_tube import scene as scene_builder
 from taichi_tube.config.resources import REST_NEIGHBORS
@@ -38,11 +41,18 @@ from taichi_tube.sph.neighbors import NeighborOverflow
 
 RELAX_DAMPING = 0.9        # velocity kept per settling step: terminal speed 10 g dt, e-fold time 10 dt
 # A scene without settling steps of its own whose fluid starts compressed by more than this
-# (lattice layers inside a wall's rest distance) settles AUTO_RELAX_STEPS steps before t = 0.
+# (lattice layers inside a wall's rest distance) settles before t = 0 until it is at rest.
 # A lattice 2r off the walls starts below rest density; layers 1.1 r from a wall whose rest
 # distance is 1.75 r (wall_offset 0) start 24 % compressed at a face, 51 % in a corner.
+# At rest: after a multiple of AUTO_RELAX_STEPS steps (at most AUTO_RELAX_MAX_STEPS), the fluid's mean
+# speed at most AUTO_SETTLED_SPEED x the damped fall speed |g| dt RELAX_DAMPING / (1 - RELAX_DAMPING)
+# (0.35 m/s at dt = 4 ms); fluid at rest settles to about 0.03 of it. Thrown off the walls of a tank
+# sampled 1.1 r from them, the fluid climbs 0.2 m and is still falling back after 100 steps (0.55 of
+# it, pressure 0.1 of hydrostatic); after 200 it is at 0.07 and carries 0.9 of hydrostatic.
 INITIAL_COMPRESSION_LIMIT = 0.05
 AUTO_RELAX_STEPS = 100
+AUTO_RELAX_MAX_STEPS = 500
+AUTO_SETTLED_SPEED = 0.1
 
 
 class SimulationError(RuntimeError):
@@ -140,7 +150,7 @@ class Simulation:
         """Fluid sampled inside a wall's rest distance starts compressed and is thrown off the
         wall in the first step (issue 11: a tank sampled 1.1 r from its walls reached 940 m/s or
         overflowed its neighbour lists): without settling steps of its own such a scene settles
-        AUTO_RELAX_STEPS steps first, and says so."""
+        until it is at rest (AUTO_RELAX_STEPS rounds), and says so."""
         if self.scene.simulation.relax_steps > 0:
             return
         self.integrator.check()
@@ -150,10 +160,12 @@ class Simulation:
         self.skipped.append(f"initial state: the fluid started {100 * compression:.0f} % compressed (lattice points "
                             f"inside a wall's rest distance): settled automatically; set simulation.relax_steps "
                             f"to choose the settling, or move the fluid blocks off the walls")
-        self.relax(AUTO_RELAX_STEPS)
+        sim_cfg = self.scene.simulation
+        fall = math.hypot(*sim_cfg.gravity) * sim_cfg.time_step.max * RELAX_DAMPING / (1.0 - RELAX_DAMPING)
+        self.relax(AUTO_RELAX_MAX_STEPS, settled_speed=AUTO_SETTLED_SPEED * fall)
         self._initial_fields()
 
-    def relax(self, steps: int, progress=None) -> None:
+    def relax(self, steps: int, progress=None, settled_speed=None) -> None:
         """Settle the initial state before t = 0: ``steps`` steps at the maximum step size, each
         followed by v *= RELAX_DAMPING, so the fluid creeps into hydrostatic balance instead of
         falling into it. The initial lattice is not at rest against a wall: the blocks start 2r
@@ -166,7 +178,8 @@ class Simulation:
         the density solver's, a pressure that holds the settled fluid, is kept. Every solid is
         held as at t = 0 and at rest: dynamic bodies where they are configured, prescribed motions at their t = 0 pose with zero velocity,
         deforming meshes as at t = 0 (grids not refreshed, vertex velocities zero); the first step
-        sets their velocities."""
+        sets their velocities. With ``settled_speed`` the settling stops early, after a multiple of
+        AUTO_RELAX_STEPS steps, once the fluid's mean speed is at most that."""
         if steps <= 0:
             return
         if self.parts.motions is not None:
@@ -175,11 +188,16 @@ class Simulation:
         v0 = p.v.to_numpy()
         dt = self.scene.simulation.time_step.max
         sort_every, self._sort_every = self._sort_every, 0
-        for _ in range(steps):
+        taken = 0
+        while taken < steps:
             self._one_step(dt, bodies_held=True)
             self.integrator.damp(RELAX_DAMPING)
+            taken += 1
             if progress is not None:
                 progress(1)
+            if (settled_speed is not None and taken % AUTO_RELAX_STEPS == 0
+                    and self._mean_speed() <= settled_speed):
+                break
         self._sort_every = sort_every
         p.v.from_numpy(v0)
         self.parts.solver.stiffness_v.fill(0)
@@ -187,7 +205,10 @@ class Simulation:
         self.counters.clear()
         self.parts.boundary.reset_leak_counts()
         self.timings.clear()
-        self.skipped.append(f"initial state: {steps} damped settling steps before t = 0 (v *= {RELAX_DAMPING} after each)")
+        self.skipped.append(f"initial state: {taken} damped settling steps before t = 0 (v *= {RELAX_DAMPING} after each)")
+
+    def _mean_speed(self) -> float:
+        return float(np.linalg.norm(self.particles.to_numpy(["v"])["v"], axis=1).mean())
 
     def step(self) -> float:
         """Advance by one time step; returns the step size used."""
