@@ -1,6 +1,7 @@
 """Runaway detection (taichi_tube/health.py, issue 11 class 1): a blown-up run stops with a
 SimulationError naming the step, the cause and the fix, its frames stay readable and its manifest
-says it failed and why; every run's manifest records its max speed, density errors and push-outs."""
+says it failed and why; every run's summary (the manifest's) records its max speed, density errors,
+push-outs and clamped steps. Two Simulations in all (one compile each)."""
 import json
 import math
 
@@ -37,18 +38,27 @@ def _quiet(line):
     pass
 
 
-def test_block_thrown_at_1000_m_s_starts_with_a_cfl_step_and_does_not_run_away(tmp_path):
+def test_block_thrown_at_1000_m_s_starts_with_a_cfl_step_does_not_run_away_and_reports_its_health(tmp_path):
     """The first step used time_step.initial (1 ms: the block moved 1 m into the floor, reached
     3,200 m/s); it must obey CFL, dt <= cfl 2r / 1000 m/s. Then the block splashes on the floor
-    without gaining more than its own speed (bound: 2x the impact speed)."""
+    without gaining more than its own speed (bound: 2x the impact speed). The run's summary (the
+    manifest's, test_step_clamped... reads it there) holds the fastest speed of every step, read off
+    the particles here, and density errors 0 <= mean <= max."""
     scene = _scene(tmp_path, THROWN)
     sim = Simulation(scene)
     ts = scene.simulation.time_step
     assert sim.dt <= ts.cfl * scene.particle_diameter / 1000.0 * (1 + 1e-9)
+    fastest = 0.0
     for _ in range(100):
         sim.step()
-    assert sim.health.max_speed < 2 * 1000.0
-    assert sim.summary()["pushed_out_particles"] == 0
+        fastest = max(fastest, float(np.linalg.norm(sim.particles.to_numpy(["v"])["v"], axis=1).max()))
+    summary = sim.summary()
+    assert fastest >= 1000.0
+    assert summary["max_speed"] == pytest.approx(fastest, rel=1e-9)
+    assert summary["max_speed"] < 2 * 1000.0
+    assert summary["pushed_out_particles"] == 0
+    assert 0.0 <= summary["mean_density_error"] <= summary["max_density_error"]
+    assert summary["steps_clamped_to_time_step_min"] == 0
 
 
 def test_step_clamped_to_time_step_min_stops_the_run_leaving_complete_frames(tmp_path):
@@ -64,6 +74,8 @@ def test_step_clamped_to_time_step_min_stops_the_run_leaving_complete_frames(tmp
     summary = manifest["config"]["summary"]
     assert summary["status"] == f"failed: {err.value}"
     assert summary["steps_clamped_to_time_step_min"] >= health.PINNED_STEPS
+    assert summary["max_speed"] >= 50.0 and summary["max_density_error"] >= summary["mean_density_error"] >= 0.0
+    assert "pushed_out_particles" in summary
     frames = sorted(out.glob("fluid_*.vtu"))
     assert len(frames) == summary["frames"] >= 1
     for frame in frames:
@@ -100,18 +112,3 @@ def test_lasting_compression_is_a_runaway_a_passing_one_is_not(tmp_path):
         assert guard.after_step(step, 0.0, 1.0, 0.0, 0.2, 1.5 * limit) is None
     message = guard.after_step(200, 0.5, 1.0, 0.0, 0.2, 1.5 * limit)
     assert "step 200" in message and "compression" in message and "max_iterations" in message
-
-
-def test_manifest_records_speed_density_errors_and_push_outs(tmp_path):
-    """Checked against the exported frames: the run's max speed and max density error bound every
-    frame's (frames are a subset of the steps, density one step behind), the mean error is >= 0."""
-    scene = _scene(tmp_path, THROWN.replace("-1000.0", "-2.0"))
-    out = tmp_path / "out"
-    run(scene, out_dir=out, steps=30, progress=False, log=_quiet)
-    summary = json.loads((out / "manifest.json").read_text())["config"]["summary"]
-    frames = [meshio.read(f) for f in sorted(out.glob("fluid_*.vtu"))[:-1]]     # the last: after the last check
-    speed = max(np.linalg.norm(f.point_data["velocity"], axis=1).max() for f in frames)
-    assert summary["max_speed"] >= speed * (1 - 1e-6)
-    assert summary["max_speed"] >= 2.0
-    assert 0.0 <= summary["mean_density_error"] <= summary["max_density_error"]
-    assert {"pushed_out_particles", "steps_clamped_to_time_step_min"} <= set(summary)

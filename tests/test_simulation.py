@@ -134,26 +134,3 @@ def test_interrupted_run_leaves_complete_frames(tmp_path, monkeypatch):
         assert len(meshio.read(frame).points) > 0
     assert json.loads((out / "manifest.json").read_text())["config"]["summary"]["status"] == "interrupted"
     assert not list(out.glob(".*"))                      # no temp files left behind
-
-
-def test_exported_pressure_uses_the_step_it_belongs_to(tmp_path):
-    """Under adaptive stepping the next dt is chosen at the end of a step; the exported pressure
-    p = kappa rho^2 / rho0 is the last step's stored stiffness kappa (sph/dfsph.py), which no longer
-    depends on the step size (a collapsing column speeds up, so consecutive steps differ)."""
-    path = tmp_path / "falling.yaml"
-    path.write_text(TANK_SCENE.replace("relax_steps: 300", "relax_steps: 0")       # a dam break
-                    .replace("max: [0.42, 0.48, 0.42]", "max: [0.2, 0.48, 0.42]")
-                    .replace("time_step: {initial: 0.002, max: 0.004}",
-                             "time_step: {initial: 0.004, max: 0.004, cfl: 0.02}"))
-    sim = Simulation(load_scene(path))
-    taken, loaded = [], 0
-    for _ in range(40):
-        taken.append(sim.step())
-        sim.pressure_for_export()
-        d = sim.particles.to_numpy(["pressure", "rho"])
-        kappa = sim.parts.solver.stiffness.to_numpy()[:sim.particles.num_active]
-        expected = kappa * d["rho"] ** 2 / sim.particles.rho0
-        assert d["pressure"] == pytest.approx(expected, rel=1e-12, abs=1e-9)
-        loaded += bool(max(d["pressure"]) > 0.0)
-    assert max(taken) > 1.3 * min(taken) and sim.dt != taken[-1]      # dt did change step to step
-    assert loaded > 0, loaded

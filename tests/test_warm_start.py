@@ -8,19 +8,6 @@ from taichi_tube import load_scene
 from taichi_tube.sim import Simulation
 
 G = 9.81
-SETTLED = """
-simulation:
-  particle_radius: 0.02
-  end_time: 1.0
-  time_step: {initial: 0.004, max: 0.004, adaptive: false}
-  precision: f64
-  relax_steps: 200
-fluid:
-  blocks:
-    - {min: [0.0, 0.0, 0.0], max: [0.32, 0.3, 0.32]}
-solids:
-  - {name: tank, shape: box, center: [0.16, 0.3, 0.16], half_extents: [0.16, 0.3, 0.16], container: true}
-"""
 # A tall narrow column on the lattice (2r from the floor, looser than the fluid it becomes): it
 # falls about 0.3 m into place and stops on the floor; adaptive dt with the default limits.
 SETTLING = """
@@ -46,39 +33,44 @@ def _scene(tmp_path, text, name):
 
 
 @pytest.fixture(scope="module")
-def settled(tmp_path_factory):
-    return Simulation(_scene(tmp_path_factory.mktemp("settled"), SETTLED, "settled"))
-
-
-def test_settled_column_stays_put_when_the_step_shrinks_fourfold(settled):
-    """A column at rest carries its weight with the hydrostatic pressure whatever dt is. After
-    steps of 4 ms, steps of 1 ms: a warm start that kept kappa dt^2 would start the 1 ms step at
-    0.5 * (4 ms / 1 ms)^2 = 8 times that pressure, which the solver (it only adds stiffness) never
-    takes back: that alone lifts the column's mean velocity by (8 - 1) g dt = 0.069 m/s in the
-    first step. The column's mean v_y must stay below that over the 20 steps after the change
-    (measured: 0.035 m/s peak, 0.028 with no warm start at all, which the finer steps' faster
-    correction of the standing compression gives; 0.117 with kappa dt^2 stored)."""
-    sim = settled
-    for _ in range(20):
-        sim.step()
-    dt, peak = 0.001, 0.0
-    for _ in range(20):
-        sim.dt = dt
-        sim.step()
-        peak = max(peak, abs(float(sim.particles.to_numpy(["v"])["v"][:, 1].mean())))
-    assert peak < (8 - 1) * G * dt
-
-
-def test_column_settling_with_adaptive_steps_is_not_thrown_back_up(tmp_path):
-    """Issue 11's rebound: the column's mean upward speed while it settles stays below what
-    SPlisHSPlasH shows on issue 11's settling scene. Measured here (f64): +0.37 m/s with kappa dt^2
-    stored (+0.42 in f32; the fall's faster particles shrink dt to 3.8 ms there), +0.25 without any
-    warm start, +0.17 now; SPlisHSPlasH 2.19 on this very scene, adaptive dt: +0.11 (tube maps),
-    +0.05 (density maps). The rebound of this collapse is chaotic (f32 and f64 differ by 0.05-0.1)."""
-    sim = Simulation(_scene(tmp_path, SETTLING, "settling"))
+def settling(tmp_path_factory):
+    """The settling column run to its end time (one Simulation for the module: one compile), and the
+    peak of its mean upward speed on the way."""
+    sim = Simulation(_scene(tmp_path_factory.mktemp("settling"), SETTLING, "settling"))
     assert sim.scene.simulation.time_step.adaptive
     peak = -np.inf
     while sim.time < sim.scene.simulation.end_time:
         sim.step()
         peak = max(peak, float(sim.particles.to_numpy(["v"])["v"][:, 1].mean()))
+    return sim, peak
+
+
+def test_column_settling_with_adaptive_steps_is_not_thrown_back_up(settling):
+    """Issue 11's rebound: the column's mean upward speed while it settles stays below what
+    SPlisHSPlasH shows on issue 11's settling scene. Measured here (f64): +0.37 m/s with kappa dt^2
+    stored (+0.42 in f32; the fall's faster particles shrink dt to 3.8 ms there), +0.38 with kappa
+    stored but every particle warm-started, +0.25 without any warm start, +0.17 now (only particles
+    predicted compressed keep theirs); SPlisHSPlasH 2.19 on this very scene, adaptive dt: +0.11 (tube
+    maps), +0.05 (density maps). The rebound of this collapse is chaotic (f32 and f64 differ by 0.05-0.1)."""
+    _, peak = settling
     assert peak < SPLISHSPLASH_REBOUND
+
+
+def test_settled_column_stays_put_when_the_step_shrinks_fourfold(settling):
+    """A column at rest carries its weight with the hydrostatic pressure whatever dt is. The settled
+    column, damped to rest, takes steps of 4 ms, then steps of 1 ms: a warm start that kept kappa dt^2
+    would start the 1 ms step at 0.5 * (4 ms / 1 ms)^2 = 8 times that pressure, which the solver (it
+    only adds stiffness) never takes back: that alone lifts the column's mean velocity by
+    (8 - 1) g dt = 0.069 m/s in the first step. The column's mean v_y must stay below that over the
+    20 steps after the change (measured, f64: 0.042 m/s peak, 0.078 with kappa dt^2 stored)."""
+    sim, _ = settling
+    sim.particles.v.fill(0.0)
+    sim.relax(100)                   # damped steps; the velocities (zero) are restored afterwards
+    peak = 0.0
+    for dt, steps in ((0.004, 20), (0.001, 20)):
+        for _ in range(steps):
+            sim.dt = dt
+            sim.step()
+            if dt == 0.001:
+                peak = max(peak, abs(float(sim.particles.to_numpy(["v"])["v"][:, 1].mean())))
+    assert peak < (8 - 1) * G * 0.001
