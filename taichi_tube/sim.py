@@ -48,7 +48,7 @@ RELAX_DAMPING = 0.9        # velocity kept per settling step: terminal speed 10 
 # speed at most AUTO_SETTLED_SPEED x the damped fall speed |g| dt RELAX_DAMPING / (1 - RELAX_DAMPING)
 # (0.35 m/s at dt = 4 ms); fluid at rest settles to about 0.03 of it. Thrown off the walls of a tank
 # sampled 1.1 r from them, the fluid climbs 0.2 m and is still falling back after 100 steps (0.55 of
-# it, pressure 0.1 of hydrostatic); after 200 it is at 0.07 and carries 0.9 of hydrostatic.
+# it, pressure 0.1 of hydrostatic); after 200 it is at 0.07 and carries 0.7-0.9 of hydrostatic.
 INITIAL_COMPRESSION_LIMIT = 0.05
 AUTO_RELAX_STEPS = 100
 AUTO_RELAX_MAX_STEPS = 500

@@ -16,8 +16,9 @@ sphere's lattice starts 26-31 % compressed next to the sphere, a start the simul
 since issue 11; unsettled, it is thrown off the sphere at 4-7 m/s and falls as a loose lattice that the
 pressure solver barely holds (3.3 iterations a step, reached mean compression 0.07-0.09 % against the
 0.05 % tolerance, where the same tank at rest takes 9-23 at 4k-11k particles). After --warmup steps
-(kernels compiled), --steps steps are timed, best of --repeats; the geometry phase is split into "vertices" (deformer, velocities,
-upload) and MeshSet.refresh's parts "sdf", "curvature" and "values" (DeformingMeshes keeps them).
+(kernels compiled), --steps steps are timed, best of --repeats; the geometry phase is split into
+"vertices" (deformer, velocities, upload) and MeshSet.refresh's parts "sdf", "curvature" and "values"
+(DeformingMeshes keeps them).
 
 SPlisHSPlasH 2.19 (--no-splishsplash to skip): the deforming mesh at rest written to OBJ and given to
 its Tube Maps boundary (method 3, order 2) at the same particle radius with a map cell of 0.5 h, our
@@ -46,7 +47,7 @@ SCENES = {"pulsating": ROOT / "configs" / "pulsating_sphere_tank.yaml",
 PHASES = ("solids", "geometry", "neighbors", "boundary", "density", "divergence", "forces", "pressure", "advect",
           "check")
 SPLIT = ("vertices", "sdf", "curvature", "values")
-SETTLE_STEPS = 100           # sim.AUTO_RELAX_STEPS: what a compressed start gets without relax_steps
+SETTLE_STEPS = 100           # relax_steps of every case, whichever version of the code runs it
 
 
 def refine(procedural: dict, triangles: int) -> dict:
