@@ -146,8 +146,8 @@ def _load_field(field, value, where):
 def _holders(sim) -> dict:
     """The objects whose plain attributes are state, by name (absent parts left out)."""
     parts = sim.parts
-    found = {"simulation": sim, "solver": parts.solver, "boundary": parts.boundary, "rigid": parts.rigid,
-             "soft": parts.soft, "deforming": parts.deforming}
+    found = {"simulation": sim, "health": sim.health, "solver": parts.solver,
+             "boundary": parts.boundary, "rigid": parts.rigid, "soft": parts.soft, "deforming": parts.deforming}
     return {name: obj for name, obj in found.items() if obj is not None}
 
 
