@@ -30,9 +30,13 @@ from taichi_tube.io.vtk import REPORT_PNG, RIGID_BODIES_CSV, OutputDirectory, Ou
 from taichi_tube.post import surface as surfaces
 from taichi_tube.sim import Simulation
 from taichi_tube.solids.rigid import CSV_COLUMNS
+from taichi_tube.sph.wall_pressure import WallPressure
 
-EXPORT_NAMES = {"velocity": "v", "density": "rho", "pressure": "pressure", "rho_b": "rho_b",
-                "grad_rho_b": "grad_rho_b"}
+# Output field -> particle field. ``pressure`` is exported wall-corrected (sph/wall_pressure.py: next to a
+# wall the solver's own pressure is not the pressure there; users read loads from this one), the solver's
+# own as ``solver_pressure``.
+EXPORT_NAMES = {"velocity": "v", "density": "rho", "pressure": "pressure", "solver_pressure": "pressure",
+                "rho_b": "rho_b", "grad_rho_b": "grad_rho_b"}
 
 
 @dataclass
@@ -62,6 +66,10 @@ class _Exporter:
         self.surface = (surfaces.SurfaceSeries(out.mesh_series(surfaces.SERIES), cfg.surface,
                                                sim.scene.simulation.particle_radius, sim.scene.fluid.density0)
                         if cfg.surface is not None else None)
+        self.wall_pressure = None              # no solid, no wall: the solver's pressure is exported as it is
+        if "pressure" in self.fields and sim.parts.solids.num_solids:
+            self.wall_pressure = WallPressure(sim.particles, sim.parts.grid, sim.parts.boundary,
+                                              sim.scene.simulation.gravity)
         self.frames = 0
 
     @property
@@ -71,11 +79,14 @@ class _Exporter:
 
     def write(self):
         sim = self.sim
-        if "pressure" in self.fields:
+        if {"pressure", "solver_pressure"} & set(self.fields):
             sim.pressure_for_export()
         names = ["x"] + [EXPORT_NAMES[f] for f in self.fields]
         data = sim.particles.to_numpy(names)
-        self.fluid.write_frame(sim.time, data.pop("x"), {f: data[EXPORT_NAMES[f]] for f in self.fields})
+        point_data = {f: data[EXPORT_NAMES[f]] for f in self.fields}
+        if self.wall_pressure is not None:
+            point_data["pressure"] = self.wall_pressure.compute()
+        self.fluid.write_frame(sim.time, data.pop("x"), point_data)
         self._write_solids()
         if self.bodies is not None:
             self.bodies.append(sim.parts.rigid.csv_rows(sim.time))
@@ -154,7 +165,16 @@ def run(scene, out_dir=None, end_time=None, steps=None, progress=True, log=print
             raise ConfigError(scene.source, [("output.surface", str(err))]) from None
     runtime.init(arch=sim_cfg.arch, precision=sim_cfg.precision)
     t_build = time.perf_counter()
-    sim = Simulation(scene, relax=resume_from is None)
+    settle = sim_cfg.relax_steps if resume_from is None else 0     # a resumed run's state is the checkpoint's
+    if settle:
+        log(f"settling the initial state: {settle} damped steps before t = 0")
+    settling = _progress(progress and settle > 0, settle, True)
+    try:
+        sim = Simulation(scene, relax=resume_from is None,
+                         relax_progress=None if settling is None else settling.update)
+    finally:
+        if settling is not None:
+            settling.close()
     build_seconds = time.perf_counter() - t_build
     end = sim_cfg.end_time if end_time is None else float(end_time)
     if resume_from is None:

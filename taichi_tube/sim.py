@@ -26,28 +26,57 @@ bodies where last step's force moved them), with fluid and bodies at one time be
 the frames and the trajectory CSV. Without dynamic solids the forces on solids are summed only on
 request (:meth:`Simulation.solid_forces`).
 """
+import math
 import time
 from collections import defaultdict
+
+import numpy as np
 
 from taichi_tube import scene as scene_builder
 from taichi_tube.config.resources import REST_NEIGHBORS
 from taichi_tube.history import StepHistory
+from taichi_tube.health import RunHealth
 from taichi_tube.sph.integrate import Integrator
 from taichi_tube.sph.neighbors import NeighborOverflow
 
 
 RELAX_DAMPING = 0.9        # velocity kept per settling step: terminal speed 10 g dt, e-fold time 10 dt
+# A scene without settling steps of its own whose fluid starts compressed by more than this
+# (lattice layers inside a wall's rest distance) settles before t = 0 until it is at rest.
+# A lattice 2r off the walls starts below rest density; layers 1.1 r from a wall whose rest
+# distance is 1.75 r (wall_offset 0) start 24 % compressed at a face, 51 % in a corner.
+# At rest: after a multiple of AUTO_RELAX_STEPS steps (at most AUTO_RELAX_MAX_STEPS), the fluid's mean
+# speed at most AUTO_SETTLED_SPEED x the damped fall speed |g| dt RELAX_DAMPING / (1 - RELAX_DAMPING)
+# (0.35 m/s at dt = 4 ms); fluid at rest settles to about 0.03 of it. Thrown off the walls of a tank
+# sampled 1.1 r from them, the fluid climbs 0.2 m and is still falling back after 100 steps (0.55 of
+# it, pressure 0.1 of hydrostatic); after 200 it is at 0.07 and carries 0.7-0.9 of hydrostatic.
+INITIAL_COMPRESSION_LIMIT = 0.05
+AUTO_RELAX_STEPS = 100
+AUTO_RELAX_MAX_STEPS = 500
+AUTO_SETTLED_SPEED = 0.1
+
+
+def restart_key(scene) -> str:
+    """What a scene's built solver objects depend on beyond its fluid and time stepping: scenes with
+    equal keys can share one Simulation (:meth:`Simulation.restart`)."""
+    kept = scene.model_dump(mode="json", include={"solids", "boundary", "simulation"})
+    for key in ("time_step", "end_time", "relax_steps"):
+        kept["simulation"].pop(key)
+    return repr((kept, scene.domain_bounds()))
 
 
 class SimulationError(RuntimeError):
-    """The simulation cannot go on (a non-finite value, a blown-up particle)."""
+    """The simulation cannot go on (a non-finite value, a runaway: taichi_tube/health.py)."""
 
 
 class Simulation:
     """A scene's solver objects and its clock. Taichi must be initialised before construction.
     ``relax=False`` skips the scene's settling steps (relax_steps)."""
 
-    def __init__(self, scene, relax: bool = True):
+    def __init__(self, scene, relax: bool = True, relax_progress=None):
+        """``relax``: False when a checkpoint's state replaces the initial one (taichi_tube/checkpoint.py): no
+        settling, no frame-0 fields; ``relax_progress``: None, or a callable given 1 after each settling step
+        (a progress bar's update)."""
         self.scene = scene
         self.parts = scene_builder.build(scene)
         self.particles = self.parts.particles
@@ -56,15 +85,20 @@ class Simulation:
         self.steps = 0
         ts = scene.simulation.time_step
         self.dt = ts.initial
-        self.last_dt = ts.initial      # the step size of the last step taken (pressure export)
+        self.last_dt = ts.initial      # the step size of the last step taken
         self.timings = defaultdict(float)
         self.counters = defaultdict(int)
         self.max_speed = 0.0
         self.skipped = list(self.parts.skipped)
         self.history = StepHistory()   # per step (history.py); a resumed run's starts at the resume
+        self.health = RunHealth(scene, self.parts.motions)
         self._sort_every = scene.simulation.sort_every
-        if relax:             # False: a checkpoint's state replaces the initial one (taichi_tube/checkpoint.py)
-            self.relax(scene.simulation.relax_steps)
+        if relax:
+            self.relax(scene.simulation.relax_steps, relax_progress)
+            self._initial_fields()
+            self._settle_if_compressed()
+        if ts.adaptive:        # the first step obeys CFL too (a block thrown at 1000 m/s)
+            self.dt = min(ts.initial, self._next_dt(self.integrator.check()[0] or 0.0))
 
     # ------------------------------------------------------------------ one step
     def _phase(self, name, fn, *args):
@@ -111,18 +145,52 @@ class Simulation:
         self.integrator.advect(dt)
         self.counters["pushed_out"] += self.parts.boundary.push_out()
 
-    def relax(self, steps: int) -> None:
+    def _initial_fields(self):
+        """rho, rho_B and the pressure of the state at t = 0 (frame 0, and the first step's warm
+        start): the first step's neighbour, boundary, density and pressure phases on it, without
+        moving anything (velocities restored, clock and counters untouched)."""
+        self._neighbors()
+        self.parts.boundary.update()
+        self.parts.solver.compute_density_and_factor()
+        v = self.particles.v.to_numpy()
+        self._forces(self.dt)
+        self.parts.solver.solve_density(self.dt)
+        self.particles.v.from_numpy(v)
+
+    def _settle_if_compressed(self):
+        """Fluid sampled inside a wall's rest distance starts compressed and is thrown off the
+        wall in the first step (issue 11: a tank sampled 1.1 r from its walls reached 940 m/s or
+        overflowed its neighbour lists): without settling steps of its own such a scene settles
+        until it is at rest (AUTO_RELAX_STEPS rounds), and says so."""
+        if self.scene.simulation.relax_steps > 0:
+            return
+        self.integrator.check()
+        compression, _ = self.integrator.density_errors()
+        if compression <= INITIAL_COMPRESSION_LIMIT:
+            return
+        self.skipped.append(f"initial state: the fluid started {100 * compression:.0f} % compressed (lattice points "
+                            f"inside a wall's rest distance): settled automatically; set simulation.relax_steps "
+                            f"to choose the settling, or move the fluid blocks off the walls")
+        sim_cfg = self.scene.simulation
+        fall = math.hypot(*sim_cfg.gravity) * sim_cfg.time_step.max * RELAX_DAMPING / (1.0 - RELAX_DAMPING)
+        self.relax(AUTO_RELAX_MAX_STEPS, settled_speed=AUTO_SETTLED_SPEED * fall)
+        self._initial_fields()
+
+    def relax(self, steps: int, progress=None, settled_speed=None) -> None:
         """Settle the initial state before t = 0: ``steps`` steps at the maximum step size, each
         followed by v *= RELAX_DAMPING, so the fluid creeps into hydrostatic balance instead of
         falling into it. The initial lattice is not at rest against a wall: the blocks start 2r
         from their faces, a lattice layer rests about 1.1 r from a wall (boundary.wall_offset 0.8;
         the settled fluid's first layer about 0.7 r), and a lattice is looser than the fluid it
         becomes, so the fluid must sink into place. (Setting v = 0 after each step caps that at g dt per step:
-        too slow for a 300-step settling.) Initial velocities are restored afterwards; the clock,
-        counters and warm-start values start afresh. Every solid is held as at t = 0 and at rest: dynamic
-        bodies where they are configured, prescribed motions at their t = 0 pose with zero velocity,
+        too slow for a 300-step settling.) Initial velocities are restored afterwards (particles
+        are not re-sorted meanwhile, so each gets its own back); the clock, counters and the
+        divergence solver's warm start (a velocity change, and the velocities changed) start afresh;
+        the density solver's, a pressure that holds the settled fluid, is kept. Every solid is
+        held as at t = 0 and at rest: dynamic bodies where they are configured, prescribed motions at their t = 0 pose with zero velocity,
         deforming meshes as at t = 0 (grids not refreshed, vertex velocities zero); the first step
-        sets their velocities."""
+        sets their velocities. With ``settled_speed`` the settling stops early, after a multiple of
+        AUTO_RELAX_STEPS steps, once the fluid's mean speed is at most that."""
         if steps <= 0:
             return
         if self.parts.motions is not None:
@@ -130,17 +198,61 @@ class Simulation:
         p = self.particles
         v0 = p.v.to_numpy()
         dt = self.scene.simulation.time_step.max
-        for _ in range(steps):
+        sort_every, self._sort_every = self._sort_every, 0
+        taken = 0
+        while taken < steps:
             self._one_step(dt, bodies_held=True)
             self.integrator.damp(RELAX_DAMPING)
+            taken += 1
+            if progress is not None:
+                progress(1)
+            if (settled_speed is not None and taken % AUTO_RELAX_STEPS == 0
+                    and self._mean_speed() <= settled_speed):
+                break
+        self._sort_every = sort_every
         p.v.from_numpy(v0)
-        self.parts.solver.stiffness.fill(0)
         self.parts.solver.stiffness_v.fill(0)
         self.steps, self.time = 0, 0.0
         self.counters.clear()
         self.parts.boundary.reset_leak_counts()
         self.timings.clear()
-        self.skipped.append(f"initial state: {steps} damped settling steps before t = 0 (v *= {RELAX_DAMPING} after each)")
+        self.skipped.append(f"initial state: {taken} damped settling steps before t = 0 (v *= {RELAX_DAMPING} after each)")
+
+    def _mean_speed(self) -> float:
+        return float(np.linalg.norm(self.particles.to_numpy(["v"])["v"], axis=1).mean())
+
+    def restart(self, scene) -> None:
+        """Start again from ``scene``'s initial state (its settling steps included) with the solver objects
+        already built, compiled kernels and all (the stress suite runs several scenes on one build). ``scene``
+        may differ from the built one only in name, fluid, time stepping, end time, settling steps and
+        output, and have at most as many particles; solids with a state of their own (dynamic, soft,
+        deforming) are not reset, so a scene with any is refused."""
+        if self.parts.rigid is not None or self.parts.soft is not None or self.parts.deforming is not None:
+            raise ValueError("restart: the scene has dynamic, soft or deforming solids, whose state a restart "
+                             "does not reset; build a new Simulation")
+        if restart_key(scene) != restart_key(self.scene):
+            raise ValueError(f"restart: scene {scene.name!r} differs from the built {self.scene.name!r} in more than "
+                             f"its fluid and time stepping (solids, boundary, particle radius, solver or domain); "
+                             f"build a new Simulation")
+        x, v, _ = scene_builder.initial_particles(scene)
+        if len(x) > self.particles.n_max:
+            raise ValueError(f"restart: scene {scene.name!r} has {len(x)} particles, the built one room for "
+                             f"{self.particles.n_max}; build the larger scene first")
+        self.particles.from_numpy(x, v)          # zeroes every other per-particle field, warm start included
+        self.scene = scene
+        ts = scene.simulation.time_step
+        self.time, self.steps, self.dt, self.last_dt, self.max_speed = 0.0, 0, ts.initial, ts.initial, 0.0
+        self.counters.clear()
+        self.timings.clear()
+        self.parts.boundary.reset_leak_counts()
+        self.skipped = list(self.parts.skipped)
+        self.history = StepHistory()
+        self.health = RunHealth(scene, self.parts.motions)
+        self.relax(scene.simulation.relax_steps)
+        self._initial_fields()
+        self._settle_if_compressed()
+        if ts.adaptive:
+            self.dt = min(ts.initial, self._next_dt(self.integrator.check()[0] or 0.0))
 
     def step(self) -> float:
         """Advance by one time step; returns the step size used."""
@@ -153,6 +265,10 @@ class Simulation:
         solver = self.parts.solver
         self.history.append(self.time, dt, solver.last_iterations, solver.last_iterations_v, speed,
                             100.0 * solver.density_error(), 1e3 * (time.perf_counter() - start))
+        runaway = self.health.after_step(self.steps, self.time, self.fluid_speed, self.solid_speed,
+                                         *self.integrator.density_errors())
+        if runaway is not None:
+            raise SimulationError(runaway)
         return dt
 
     def _one_step(self, dt, bodies_held=False):
@@ -175,12 +291,9 @@ class Simulation:
             self._phase("soft_surface", parts.soft.update_surfaces)
         self._phase("advect", self._advect, dt)
         speed, bad = self._phase("check", self.integrator.check)
-        if speed is not None and parts.rigid is not None:
-            speed = max(speed, parts.rigid.max_surface_speed())
-        if speed is not None and parts.deforming is not None and not bodies_held:
-            speed = max(speed, parts.deforming.max_surface_speed)
-        if speed is not None and parts.soft is not None and not bodies_held:
-            speed = max(speed, parts.soft.max_surface_speed())
+        self.fluid_speed, self.solid_speed = speed, self._solid_speed(bodies_held)
+        if speed is not None:
+            speed = max(speed, self.solid_speed)
         self.steps += 1
         self.time += dt
         if bad is not None:
@@ -189,6 +302,17 @@ class Simulation:
                                   f"{index}; the run is unstable: lower simulation.time_step.max or cfl, or "
                                   f"check the scene for overlapping solids")
         return speed
+
+    def _solid_speed(self, bodies_held):
+        """The fastest surface of the dynamic, deforming and soft solids (0 without them)."""
+        parts, speeds = self.parts, [0.0]
+        if parts.rigid is not None:
+            speeds.append(parts.rigid.max_surface_speed())
+        if parts.deforming is not None and not bodies_held:
+            speeds.append(parts.deforming.max_surface_speed)
+        if parts.soft is not None and not bodies_held:
+            speeds.append(parts.soft.max_surface_speed())
+        return max(speeds)
 
     def _next_dt(self, speed):
         ts = self.scene.simulation.time_step
@@ -207,9 +331,8 @@ class Simulation:
 
     # ------------------------------------------------------------------ state for export
     def pressure_for_export(self):
-        """Pressure of the last step: its stiffness K = kappa dt^2 divided by that step's dt^2
-        (not the next step's, which adaptive stepping has already changed)."""
-        self.parts.solver.compute_pressure(self.last_dt)
+        """Pressure of the last step, from its stiffness kappa (sph/dfsph.py)."""
+        self.parts.solver.compute_pressure()
 
     def summary(self) -> dict:
         """The run in numbers, for the manifest. The two leak counts: ``pushed_out_particles``, the
@@ -241,5 +364,6 @@ class Simulation:
             "particles_near_boundary_last_step": int(self.parts.boundary.near_boundary[None]),
             "particles_inside_solids_at_end": inside,
             "particles_inside_solids_at_end_fraction": inside / max(particles, 1),
+            **self.health.summary(),
             **solids,
         }
