@@ -24,11 +24,10 @@ from taichi_tube.checkpoint import CheckpointError, Checkpoints, latest
 from taichi_tube.io.table import CsvTable
 from taichi_tube.config import ConfigError
 from taichi_tube.io.vtk import RIGID_BODIES_CSV, OutputDirectory, OutputDirectoryError, write_manifest
-from taichi_tube.sim import Simulation
+from taichi_tube.sim import PARTICLE_FIELDS, Simulation
 from taichi_tube.solids.rigid import CSV_COLUMNS
 
-EXPORT_NAMES = {"velocity": "v", "density": "rho", "pressure": "pressure", "rho_b": "rho_b",
-                "grad_rho_b": "grad_rho_b"}
+EXPORT_NAMES = {name: field for name, field in PARTICLE_FIELDS.items() if name != "position"}   # output.fields
 
 
 @dataclass

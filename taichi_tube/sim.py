@@ -29,13 +29,16 @@ request (:meth:`Simulation.solid_forces`).
 import time
 from collections import defaultdict
 
-from taichi_tube import scene as scene_builder
+from taichi_tube import runtime, scene as scene_builder
 from taichi_tube.config.resources import REST_NEIGHBORS
 from taichi_tube.sph.integrate import Integrator
 from taichi_tube.sph.neighbors import NeighborOverflow
 
 
 RELAX_DAMPING = 0.9        # velocity kept per settling step: terminal speed 10 g dt, e-fold time 10 dt
+# Simulation.fields: the per-particle quantities by their export names (the .vtu point data's) -> FluidParticles fields
+PARTICLE_FIELDS = {"position": "x", "velocity": "v", "density": "rho", "pressure": "pressure", "rho_b": "rho_b",
+                   "grad_rho_b": "grad_rho_b"}
 
 
 class SimulationError(RuntimeError):
@@ -43,10 +46,12 @@ class SimulationError(RuntimeError):
 
 
 class Simulation:
-    """A scene's solver objects and its clock. Taichi must be initialised before construction.
-    ``relax=False`` skips the scene's settling steps (relax_steps)."""
+    """A scene's solver objects and its clock. Taichi is initialised with the scene's arch and precision
+    unless it already is (taichi_tube/runtime.py). ``relax=False`` skips the scene's settling steps (relax_steps)."""
 
     def __init__(self, scene, relax: bool = True):
+        if not runtime.is_initialized():
+            runtime.init(arch=scene.simulation.arch, precision=scene.simulation.precision)
         self.scene = scene
         self.parts = scene_builder.build(scene)
         self.particles = self.parts.particles
@@ -149,6 +154,21 @@ class Simulation:
         self.dt = self._next_dt(speed)
         return dt
 
+    def run(self, steps: int | None = None, end_time: float | None = None) -> int:
+        """Step ``steps`` times, or until the clock reaches ``end_time`` (default: the scene's end time);
+        returns the steps taken. Nothing is written (taichi_tube.api.Output, taichi_tube.run export)."""
+        if steps is not None and end_time is not None:
+            raise ValueError("run: give steps or end_time, not both")
+        first = self.steps
+        if steps is not None:
+            while self.steps - first < steps:
+                self.step()
+        else:
+            end = self.scene.simulation.end_time if end_time is None else end_time
+            while self.time < end - 1e-12:
+                self.step()
+        return self.steps - first
+
     def _one_step(self, dt, bodies_held=False):
         parts = self.parts
         if parts.motions is not None and not bodies_held:
@@ -200,6 +220,18 @@ class Simulation:
         return self.parts.solids.force.to_numpy()[:n], self.parts.solids.torque.to_numpy()[:n]
 
     # ------------------------------------------------------------------ state for export
+    def fields(self, *names) -> dict:
+        """The active particles' state as numpy arrays (copies), by export name (PARTICLE_FIELDS: position,
+        velocity, density, pressure, rho_b, grad_rho_b; default all). A host copy: not for per-step use."""
+        names = names or tuple(PARTICLE_FIELDS)
+        unknown = [n for n in names if n not in PARTICLE_FIELDS]
+        if unknown:
+            raise ValueError(f"fields: unknown name(s) {unknown}; known: {list(PARTICLE_FIELDS)}")
+        if "pressure" in names:
+            self.pressure_for_export()
+        data = self.particles.to_numpy([PARTICLE_FIELDS[n] for n in names])
+        return {n: data[PARTICLE_FIELDS[n]] for n in names}
+
     def pressure_for_export(self):
         """Pressure of the last step: its stiffness K = kappa dt^2 divided by that step's dt^2
         (not the next step's, which adaptive stepping has already changed)."""
