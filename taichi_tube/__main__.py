@@ -1,10 +1,11 @@
-"""Command line: ``taichi-tube run|validate scene.yaml``, ``taichi-tube resume OUTPUT_DIR`` (same as
-``python -m taichi_tube``)."""
+"""Command line: ``taichi-tube run|validate scene.yaml``, ``taichi-tube resume OUTPUT_DIR``, ``taichi-tube sweep
+sweep.yaml`` (same as ``python -m taichi_tube``)."""
 import argparse
 import math
 import sys
 
 from taichi_tube.config import ConfigError, load_scene, validate
+from taichi_tube.sweep import cli as sweep_cli
 
 
 def _parser():
@@ -32,6 +33,7 @@ def _parser():
     check = sub.add_parser("validate", help="check a scene without running it")
     check.add_argument("scene")
     check.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE")
+    sweep_cli.add_parser(sub)
     return ap
 
 
@@ -39,6 +41,8 @@ def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     if args.command == "resume":
         return _resume(args)
+    if args.command == "sweep":
+        return sweep_cli.main(args)
     overrides = list(args.set)
     try:
         if args.command == "validate":

@@ -59,6 +59,16 @@ def init(arch: str = "cpu", precision: str = "f32", cache_dir: str | None = None
     _state.update(wanted, arch_used=used, notes=notes)
 
 
+def restart() -> None:
+    """End this process's Taichi session (every field and kernel made in it is gone); the next :func:`init`
+    starts a fresh one. A process that runs one scene after another (a sweep's worker) restarts between them:
+    in a fresh session the same scene's fields get the same ids, so its kernels load from the offline cache,
+    where a second scene in one session compiles them all again."""
+    if _state:
+        ti.reset()
+        _state.clear()
+
+
 def _writable_folder(path: Path):
     """``path`` once created and proven writable (a file made and removed in it), else None."""
     try:

@@ -68,10 +68,10 @@ def _union_tags(tp) -> dict:
     return {tag: m for m in members if key for tag in typing.get_args(m.model_fields[key].annotation)}
 
 
-def _walk(loc) -> tuple[str, object]:
-    """A pydantic error location -> (key path as a user writes it, type found there).  Union
+def _walk(loc, root=Scene) -> tuple[str, object]:
+    """A pydantic error location in a ``root`` model -> (key path as a user writes it, type found there).  Union
     tags in the location ('solids', 1, 'sphere', 'radius') are not keys and are dropped."""
-    tp, parts = Scene, []
+    tp, parts = root, []
     for elem in loc:
         tp = _unwrap(tp)
         if isinstance(elem, int):
@@ -142,22 +142,24 @@ def _describe(err: dict, valid_keys, tags) -> str:
     return f"{err['msg']} (got {got})"
 
 
-def validation_problems(exc: ValidationError, overridden: dict[str, str] | None = None) -> list[tuple[str, str]]:
+def validation_problems(exc: ValidationError, overridden: dict[str, str] | None = None,
+                        root=Scene) -> list[tuple[str, str]]:
+    """One (key path, message) per problem of a ``root`` model's validation (the scene's, or a sweep file's)."""
     problems = []
     for err in exc.errors():
         loc = err["loc"]
         if err["type"] == "config":
-            base, _ = _walk(loc)
+            base, _ = _walk(loc, root)
             for rel, msg in err["ctx"]["problems"]:
                 problems.append(((f"{base}.{rel}" if base and rel else base or rel), msg))
             continue
         tags = []
         if err["type"] in ("union_tag_invalid", "union_tag_not_found"):
-            tags = list(_union_tags(_walk(loc)[1]))
+            tags = list(_union_tags(_walk(loc, root)[1]))
             loc = loc + (err["ctx"]["discriminator"].strip("'"),)
-        _, parent_tp = _walk(loc[:-1])
+        _, parent_tp = _walk(loc[:-1], root)
         valid = list(parent_tp.model_fields) if isinstance(parent_tp, type) and issubclass(parent_tp, BaseModel) else []
-        problems.append((_walk(loc)[0], _describe(err, valid, tags)))
+        problems.append((_walk(loc, root)[0], _describe(err, valid, tags)))
     def related(path, key):
         return path == key or path.startswith((key + ".", key + "[")) or key.startswith((path + ".", path + "["))
 
