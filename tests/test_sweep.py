@@ -6,6 +6,7 @@ import csv
 import json
 import os
 import struct
+from pathlib import Path
 
 import meshio
 import numpy as np
@@ -14,7 +15,6 @@ import pytest
 from taichi_tube.__main__ import main
 from taichi_tube.config import ConfigError
 from taichi_tube.sweep import load_sweep
-from taichi_tube.sweep.plot import pareto_front
 
 distributed = pytest.importorskip("distributed", reason="dask[distributed] is the [sweep] extra")
 
@@ -49,7 +49,7 @@ directory: out
 @pytest.fixture(scope="module")
 def client():
     from distributed import Client, LocalCluster
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
             Client(cluster) as c:
         yield c
 
@@ -152,9 +152,12 @@ def test_bad_sweep_files_name_the_key(tmp_path, capsys):
     assert "run 2" in capsys.readouterr().err and not (tmp_path / "outputs").exists()
 
 
-def test_pareto_front_against_brute_force():
-    rng = np.random.default_rng(3)
-    t, e = rng.random(40), rng.random(40)
-    dominated = [any(t[j] <= t[i] and e[j] <= e[i] and (t[j], e[j]) != (t[i], e[i]) for j in range(40))
-                 for i in range(40)]
-    assert sorted(pareto_front(t, e)) == [i for i in range(40) if not dominated[i]]
+def test_the_example_sweep_loads_every_run():
+    """configs/sweeps/hydrostatic_methods.yaml, the README's example: 5 boundaries x 2 radii, each run's scene valid."""
+    from taichi_tube.api import load_scene
+    root = Path(__file__).resolve().parents[1]
+    specs = load_sweep(root / "configs" / "sweeps" / "hydrostatic_methods.yaml").run_specs()
+    assert len(specs) == 10
+    scenes = [load_scene(s.scene, s.overrides) for s in specs]
+    assert [(c.boundary.method, c.simulation.particle_radius) for c in scenes[:2]] == [("planar", 0.02), ("planar", 0.015)]
+    assert {c.simulation.end_time for c in scenes} == {0.5}

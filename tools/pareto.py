@@ -2,6 +2,13 @@
 
     python tools/pareto.py [--out outputs/pareto] [--quick] [--methods planar tube_maps density_maps ...]
                            [--h-over-r 0.2 0.4] [--nodes 4 8 16 50] [--spacings 0.5 0.25] [--particles 100000]
+                           [--dask [ADDRESS]]
+
+--dask runs each shape group as its own `tools/pareto.py --groups G` process on a Dask cluster (a local one, one
+worker per core, or the scheduler at ADDRESS: taichi_tube/sweep/engine.py's dask_client, as `taichi-tube sweep`
+uses), into OUT/<group>/, then summarises and plots their pareto_raw.csv files here as --replot does. Workers on a
+machine share its cores, so for timings worth quoting start one single-threaded worker per machine
+(`dask worker ADDRESS --nworkers 1`) or keep --dask off.
 
 Every method runs through the simulator's own code: a SolidSet of the test shapes, FluidParticles at
 chosen points and the method from boundary/factory.py's make_boundary with a BoundaryConfig, then
@@ -46,6 +53,7 @@ import numpy as np
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
 from taichi_tube import runtime  # noqa: E402
+from taichi_tube.sweep.pareto import pareto_front  # noqa: E402  (shared with taichi-tube sweep's plot)
 
 H = 0.1                      # support radius [m] (r = h / 4); errors are dimensionless, the scale is immaterial
 LENGTH_KEYS = ("map_spacing",)   # boundary-config lengths given in the table in units of h
@@ -53,6 +61,7 @@ ICOSPHERE_SUBDIVISIONS = 5
 MESH_H_OVER_R = 0.2
 TORUS_MAJOR_OVER_MINOR = 2.0
 GAP = 3.0                    # x h between neighbouring obstacles' surfaces
+GROUPS = ["obstacles", "sphere_container", "cylinder_container", "mesh"]
 
 
 # ------------------------------------------------------------------------------------------ the table
@@ -333,17 +342,6 @@ def measure(boundary, particles, points, timing_x, repeats, num_solids):
 
 
 # ------------------------------------------------------------------------------------------ the front
-def pareto_front(times, errors):
-    """Mask of the non-dominated points of (time, error), both smaller-is-better: a point is dominated
-    when another is no worse in both and better in one. Equal points do not dominate each other (all
-    stay on the front); NaN points are never on it and dominate nothing."""
-    t, e = np.asarray(times, dtype=np.float64), np.asarray(errors, dtype=np.float64)
-    valid = np.isfinite(t) & np.isfinite(e)
-    no_worse = (t[None, :] <= t[:, None]) & (e[None, :] <= e[:, None]) & valid[None, :]
-    better = (t[None, :] < t[:, None]) | (e[None, :] < e[:, None])
-    return valid & ~np.any(no_worse & better, axis=1)
-
-
 def summarise(rows):
     """Per (method, knob, group): analytic shapes aggregated per h/R (the plane counts in every group;
     error: max over shapes of the max, mean over shapes of the mean), the mesh alone; front per group."""
@@ -590,6 +588,32 @@ def _map_knob(text):
     return int(n), float(s)
 
 
+def _group_process(argv):
+    """Run ``tools/pareto.py argv`` in a child process (on a Dask worker); returns (exit code, its output's tail)."""
+    import subprocess
+    done = subprocess.run([sys.executable, str(pathlib.Path(__file__).resolve()), *argv], capture_output=True,
+                          text=True)
+    return done.returncode, (done.stdout + done.stderr)[-2000:]
+
+
+def on_dask(args, argv, out) -> list[str]:
+    """Each shape group of ``args`` as ``tools/pareto.py argv --groups G --out OUT/G`` on Dask (``args.dask``:
+    'local' or a scheduler address); returns the pareto_raw.csv files written. argparse keeps an option's last
+    value, so the appended --groups and --out win over the user's."""
+    from taichi_tube.sweep.engine import dask_client
+    passed = [a for i, a in enumerate(argv) if not a.startswith("--dask")
+              and not (i > 0 and argv[i - 1] == "--dask" and not a.startswith("--"))]
+    groups = [g for g in args.groups or GROUPS if not (args.no_mesh and g == "mesh")]
+    with dask_client(None if args.dask == "local" else args.dask) as client:
+        futures = [client.submit(_group_process, passed + ["--groups", g, "--out", str((out / g).resolve())],
+                                 pure=False) for g in groups]
+        results = client.gather(futures)
+    for g, (code, tail) in zip(groups, results):
+        print(f"--- {g}: exit {code}\n{tail}")
+    return [str(out / g / "pareto_raw.csv") for g, (code, _) in zip(groups, results)
+            if code == 0 and (out / g / "pareto_raw.csv").exists()]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="outputs/pareto")
@@ -612,10 +636,12 @@ def main(argv=None):
     ap.add_argument("--precision", choices=["f32", "f64"], default="f32")
     ap.add_argument("--no-mesh", action="store_true", help="analytic shapes only (the mesh compiles slowly)")
     ap.add_argument("--seed", type=int, default=7)
-    ap.add_argument("--groups", nargs="+", choices=["obstacles", "sphere_container", "cylinder_container", "mesh"],
+    ap.add_argument("--groups", nargs="+", choices=GROUPS,
                     help="run only these shape groups (default: all)")
     ap.add_argument("--replot", nargs="+", metavar="CSV",
                     help="no run: summarise and plot the pareto_raw.csv files of earlier runs (e.g. one per group)")
+    ap.add_argument("--dask", nargs="?", const="local", metavar="ADDRESS",
+                    help="one process per shape group on Dask: a local cluster, or the scheduler at ADDRESS")
     ap.add_argument("--quick", action="store_true",
                     help="a short run: h/R 0.4, n 4 and 16 at 0.5 h, 16 points, 20k particles, 2 repeats")
     args = ap.parse_args(argv)
@@ -626,6 +652,9 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     if args.replot:
+        rows = [_typed(r) for path in args.replot for r in csv.DictReader(open(path))]
+    elif args.dask:
+        args.replot = on_dask(args, sys.argv[1:] if argv is None else list(argv), out)
         rows = [_typed(r) for path in args.replot for r in csv.DictReader(open(path))]
     else:
         runtime.init(arch="cpu", precision=args.precision)

@@ -13,6 +13,7 @@ and the sweep's directory: a shared file system, as on a Slurm cluster).
 import json
 import logging
 import os
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -44,7 +45,22 @@ def local_cluster(workers: int | None = None):
     from dask.distributed import LocalCluster
     n = workers or cores()
     return LocalCluster(n_workers=n, threads_per_worker=max(1, cores() // n), processes=True,
-                        dashboard_address=None, silence_logs=logging.ERROR)
+                        dashboard_address=":0", silence_logs=logging.ERROR)
+
+
+@contextmanager
+def dask_client(scheduler: str | None = None, workers: int | None = None):
+    """A Dask client of the scheduler at ``scheduler`` (an address), or of a new :func:`local_cluster`;
+    closed (and the local cluster shut down) on leaving."""
+    from dask.distributed import Client
+    cluster = None if scheduler else local_cluster(workers)
+    client = Client(scheduler or cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def finished_row(folder: Path, spec: dict) -> dict | None:
@@ -69,8 +85,10 @@ def run_sweep(sweep, extra_overrides=(), scheduler: str | None = None, workers: 
     error = None if sweep.error is None else sweep.error.model_dump()
     (directory / "sweep.json").write_text(json.dumps({"name": sweep.name, "error": error, "runs": specs},
                                                      indent=2, default=str) + "\n")
-    rows = {} if fresh else {s["name"]: row for s in specs
-                             if (row := finished_row(folders[s["name"]], s)) is not None}
+    if fresh:                          # an interrupted fresh sweep resumes from its own runs, not the older ones
+        for folder in folders.values():
+            (folder / RESULT_NAME).unlink(missing_ok=True)
+    rows = {s["name"]: row for s in specs if (row := finished_row(folders[s["name"]], s)) is not None}
     outcome = SweepOutcome(directory, [], skipped=list(rows))
     pending = [s for s in specs if s["name"] not in rows]
     log(f"sweep {sweep.name}: {len(specs)} runs, {len(rows)} finished before, {len(pending)} to run -> {directory}")
@@ -93,15 +111,9 @@ def run_sweep(sweep, extra_overrides=(), scheduler: str | None = None, workers: 
 
 
 def _execute(pending, folders, error, rows, outcome, record, client, scheduler, workers, log):
-    from dask.distributed import Client, as_completed
-    cluster = None
-    own_client = client is None
-    if own_client:
-        cluster = None if scheduler else local_cluster(workers)
-        client = Client(scheduler or cluster)
-    try:
-        log(f"dask: {len(client.nthreads())} workers, threads {sorted(set(client.nthreads().values()))}"
-            f"{'' if scheduler else ' (local cluster)' if cluster else ''}")
+    from dask.distributed import as_completed
+    with nullcontext(client) if client is not None else dask_client(scheduler, workers) as client:
+        log(f"dask: {len(client.nthreads())} workers, threads {sorted(set(client.nthreads().values()))}")
         futures = {client.submit(run_one, s, str(folders[s["name"]]), error, pure=False): s for s in pending}
         try:
             for future in as_completed(futures):
@@ -116,8 +128,3 @@ def _execute(pending, folders, error, rows, outcome, record, client, scheduler, 
                 record()
         finally:
             client.cancel(list(futures))
-    finally:
-        if own_client:
-            client.close()
-            if cluster is not None:
-                cluster.close()

@@ -6,15 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
+from taichi_tube.sweep.pareto import pareto_front
+
 PLOT_NAME = "summary.png"
-
-
-def pareto_front(times, errors) -> np.ndarray:
-    """Indices of the points no other point beats in both (time and error, lower is better), by time."""
-    order = np.lexsort((errors, times))
-    best = np.minimum.accumulate(np.asarray(errors, dtype=float)[order])
-    keep = np.concatenate([[True], best[1:] < best[:-1]])
-    return order[keep]
 
 
 def plot_summary(directory: Path, sweep, rows: list[dict], varied: list[str]) -> Path | None:
@@ -32,7 +26,8 @@ def plot_summary(directory: Path, sweep, rows: list[dict], varied: list[str]) ->
     errors = np.array([r["error"] for r in done], dtype=float)
     fig, ax = plt.subplots(figsize=(7, 5), dpi=100)
     ax.scatter(times, errors, color="tab:blue", zorder=3)
-    front = pareto_front(times, errors)
+    front = np.flatnonzero(pareto_front(times, errors))
+    front = front[np.argsort(times[front])]
     ax.plot(times[front], errors[front], color="tab:orange", lw=1, zorder=2, label="Pareto front")
     for r, t, e in zip(done, times, errors):
         label = ", ".join(f"{k.split('.')[-1]}={r[k]}" for k in varied if k in r)

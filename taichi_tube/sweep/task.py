@@ -62,6 +62,7 @@ def _run(spec, folder, error):
     from taichi_tube.runner import run
 
     folder.mkdir(parents=True, exist_ok=True)
+    (folder / RESULT_NAME).unlink(missing_ok=True)        # a run done again has no record until it ends
     threads = worker_threads()
     row = {"run": spec["name"], "status": "failed", "error": None, "message": "",
            "worker": f"{socket.gethostname()}:{os.getpid()}", "taichi_threads": threads}
