@@ -10,7 +10,7 @@ __version__ = "0.1.0"
 __all__ = ["load_scene", "Simulation", "Output", "run", "validate", "ConfigError", "SimulationError"]
 
 _WHERE = {"load_scene": "taichi_tube.api", "Output": "taichi_tube.api", "Simulation": "taichi_tube.sim",
-          "SimulationError": "taichi_tube.sim", "run": "taichi_tube.runner", "validate": "taichi_tube.config",
+          "SimulationError": "taichi_tube.sim", "run": "taichi_tube.runner", "validate": "taichi_tube.api",
           "ConfigError": "taichi_tube.config"}
 
 

@@ -18,7 +18,7 @@
 import json
 from collections.abc import Mapping
 
-from taichi_tube.config import load_scene as _load_scene
+from taichi_tube.config import load_scene as _load_scene, validate as _validate
 from taichi_tube.io.vtk import RIGID_BODIES_CSV, OutputDirectory, write_manifest
 
 
@@ -39,6 +39,11 @@ def load_scene(path, overrides=None):
     :class:`~taichi_tube.config.ConfigError` names the key and the fix. ``overrides``: see
     :func:`override_strings`, e.g. ``{"boundary.order": 1, "solids[0].radius": 0.2}``."""
     return _load_scene(path, override_strings(overrides))
+
+
+def validate(path, overrides=None) -> str:
+    """The ``taichi-tube validate`` summary of a scene (raises ConfigError like :func:`load_scene`)."""
+    return _validate(path, override_strings(overrides))
 
 
 class Output:

@@ -73,3 +73,4 @@ def test_mapping_overrides_are_the_cli_strings():
     assert as_mapping.simulation.gravity == (0, 0, -9.81)
     with pytest.raises(tt.ConfigError, match="simulation.particle_radius"):
         tt.load_scene(path, {"simulation.particle_radius": -1})
+    assert "~175 fluid particles" in tt.validate(path, {"simulation.particle_radius": 0.05})
