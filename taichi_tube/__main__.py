@@ -1,10 +1,11 @@
 """Command line: ``taichi-tube run|validate scene.yaml``, ``taichi-tube resume OUTPUT_DIR``, ``taichi-tube sweep
-sweep.yaml`` (same as ``python -m taichi_tube``)."""
+sweep.yaml``, ``taichi-tube import scene.json`` (same as ``python -m taichi_tube``)."""
 import argparse
 import math
 import sys
 
 from taichi_tube.config import ConfigError, load_scene, validate
+from taichi_tube.io import import_cli
 from taichi_tube.sweep import cli as sweep_cli
 
 
@@ -34,6 +35,7 @@ def _parser():
     check.add_argument("scene")
     check.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE")
     sweep_cli.add_parser(sub)
+    import_cli.add_parser(sub)
     return ap
 
 
@@ -43,6 +45,8 @@ def main(argv=None) -> int:
         return _resume(args)
     if args.command == "sweep":
         return sweep_cli.main(args)
+    if args.command == "import":
+        return import_cli.main(args)
     overrides = list(args.set)
     try:
         if args.command == "validate":

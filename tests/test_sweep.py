@@ -16,7 +16,7 @@ from taichi_tube.__main__ import main
 from taichi_tube.config import ConfigError
 from taichi_tube.sweep import load_sweep
 
-distributed = pytest.importorskip("distributed", reason="dask[distributed] is the [sweep] extra")
+pytest.importorskip("distributed", reason="dask[distributed] is the [sweep] extra")
 
 # two 0.4 m cubes of water meeting head-on at 2 m/s each, no gravity, no solids: r = 0.025, round(L / 2r) - 1 = 7
 # particles per axis, 2 x 343 = 686 particles; the larger the time step, the more the solve lets them compress

@@ -28,7 +28,6 @@ import numpy as np
 import yaml
 
 from taichi_tube.config.loading import name_from_stem
-from taichi_tube.geometry.transforms import rotation_matrix_xyz_deg
 
 DFSPH = 4
 BOUNDARY_METHODS = {0: "akinci", 1: "density_maps", 2: "volume_maps", 3: "tube_maps"}
