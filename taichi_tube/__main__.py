@@ -1,10 +1,12 @@
-"""Command line: ``taichi-tube run|validate scene.yaml``, ``taichi-tube resume|surface|preview OUTPUT_DIR``
-(same as ``python -m taichi_tube``)."""
+"""Command line: ``taichi-tube run|validate scene.yaml``, ``taichi-tube resume|surface|preview OUTPUT_DIR``,
+``taichi-tube sweep sweep.yaml``, ``taichi-tube import scene.json`` (same as ``python -m taichi_tube``)."""
 import argparse
 import math
 import sys
 
 from taichi_tube.config import ConfigError, load_scene, validate
+from taichi_tube.io import import_cli
+from taichi_tube.sweep import cli as sweep_cli
 
 
 def _parser():
@@ -34,6 +36,8 @@ def _parser():
     check.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE")
     _surface_parser(sub)
     _preview_parser(sub)
+    sweep_cli.add_parser(sub)
+    import_cli.add_parser(sub)
     return ap
 
 
@@ -67,6 +71,10 @@ def main(argv=None) -> int:
         return _resume(args)
     if args.command in ("surface", "preview"):
         return _post(args)
+    if args.command == "sweep":
+        return sweep_cli.main(args)
+    if args.command == "import":
+        return import_cli.main(args)
     overrides = list(args.set)
     try:
         if args.command == "validate":

@@ -28,15 +28,15 @@ from taichi_tube.io.table import CsvTable
 from taichi_tube.config import ConfigError
 from taichi_tube.io.vtk import REPORT_PNG, RIGID_BODIES_CSV, OutputDirectory, OutputDirectoryError, write_manifest
 from taichi_tube.post import surface as surfaces
-from taichi_tube.sim import Simulation
+from taichi_tube.sim import PARTICLE_FIELDS, Simulation
 from taichi_tube.solids.rigid import CSV_COLUMNS
 from taichi_tube.sph.wall_pressure import WallPressure
 
-# Output field -> particle field. ``pressure`` is exported wall-corrected (sph/wall_pressure.py: next to a
-# wall the solver's own pressure is not the pressure there; users read loads from this one), the solver's
-# own as ``solver_pressure``.
-EXPORT_NAMES = {"velocity": "v", "density": "rho", "pressure": "pressure", "solver_pressure": "pressure",
-                "rho_b": "rho_b", "grad_rho_b": "grad_rho_b"}
+# Output field -> particle field (output.fields). ``pressure`` is exported wall-corrected (sph/wall_pressure.py:
+# next to a wall the solver's own pressure is not the pressure there; users read loads from this one), the
+# solver's own as ``solver_pressure``.
+EXPORT_NAMES = {**{name: field for name, field in PARTICLE_FIELDS.items() if name != "position"},
+                "solver_pressure": "pressure"}
 
 
 @dataclass
