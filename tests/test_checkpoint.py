@@ -202,6 +202,7 @@ simulation:
   end_time: 1.0
   time_step: {initial: 0.002, max: 0.002, adaptive: false}
   precision: f64
+  relax_steps: 10         # the block overlaps the ball: settle a little (not the automatic rounds to rest)
 fluid:
   blocks:
     - {min: [0.0, 0.0, 0.0], max: [0.2, 0.08, 0.2]}
