@@ -16,7 +16,7 @@ particles that carry a pseudo-volume, summed like fluid neighbours.
 - Per fluid particle i: rho_B = sum_b V_b W_ib (dimensionless: our solver's rho_b), grad rho_B =
   sum_b V_b grad W_ib, vb_dot_grad = sum_b V_b v_b . grad W_ib.
 
-How sph/dfsph.py consumes them against SPlisHSPlasH's Akinci terms (../shared/REFERENCES.md, Psi_b =
+How sph/dfsph.py consumes them against SPlisHSPlasH's Akinci terms (its DFSPH with boundary particles, Psi_b =
 rho0 V_b): the density V (W(0) + sum_j W_ij) + rho_B is SPlisHSPlasH's sum_b V_b W_ib exactly; the rate
 v_i . grad rho_B - vb_dot_grad = sum_b V_b (v_i - v_b) . grad W_ib, its divergence term; the factor's
 |d rho_hat / d x_i|^2 holds grad rho_B = sum_b V_b grad W_ib, as SPlisHSPlasH puts Psi_b grad W_ib

@@ -14,7 +14,7 @@ x_b = x_i - max(Phi + r/2, 2r) n (n the SDF's normal, r the particle radius), fo
   gaussian_n_1[30] = 16 points per axis (Utilities/GaussQuadrature.cpp): default n = 16. Its source
   multiplies by 0.8, but the 2.19.0 wheel's V_B is the plain integral (tools/volume_map_fidelity.py:
   ours at scale 1 and n = 16 is within 0.8 % of the kernel ball's volume of its V_B, at scale 0.8 off
-  by 20 %, as its density map dropped the 0.8 too, REFERENCES.md): default scale 1. Band
+  by 20 %, as its density map dropped the 0.8 too, tools/density_map_fidelity.py): default scale 1. Band
   nodes: -(delta + 2 spacing) < Phi < 2h - delta; beyond, V_B is exactly 0. The Hermite interpolant
   also wants grad V_B at the nodes: the ball moves with x, so (Reynolds) grad V_B = scale h^2
   oint g(Phi(x + h u)) u dOmega over the unit sphere, taken with n Gauss-Legendre nodes in u_z times
