@@ -67,7 +67,7 @@ def estimate(scene) -> dict:
     particles = scene.n_fluid_particles()
     cells = neighbor_cells(scene)
     nodes = {i: mesh_grid_nodes(scene, s) for i, s in enumerate(scene.solids) if hasattr(s, "grid")}
-    per_particle = 4 * (MAX_NEIGHBORS + 1) + 4 * real * MAX_NEIGHBORS + real * _PARTICLE_VALUES
+    per_particle = 4 * (MAX_NEIGHBORS + 1) + 2 * real * MAX_NEIGHBORS + real * _PARTICLE_VALUES
     per_node = real * _NODE_VALUES + _NODE_INT_BYTES
     total = particles * per_particle + 8 * cells + per_node * sum(nodes.values())
     return {"particles": particles, "cells": cells, "mesh_nodes": nodes, "bytes": total,

@@ -25,7 +25,7 @@ moving apart is not pushed by last step's pressure.
 import taichi as ti
 
 from taichi_tube import runtime
-from taichi_tube.sph.kernel import cubic_grad_w, cubic_w
+from taichi_tube.sph.kernel import cubic_grad_w_over_r, cubic_w
 
 MIN_NEIGHBORS_DIVERGENCE = 20     # SPlisHSPlasH: no divergence correction for sparse particles (3D)
 MIN_ITERATIONS = 2
@@ -50,9 +50,12 @@ class DFSPH:
         self.increment = ti.field(real, n)       # this iteration's increment of either
         self.kappa = ti.field(real, n)           # the kappa being applied
         # Per-pair kernel values, computed once per step (list slot k of particle i): every
-        # later pass of the step reads them instead of re-evaluating the kernel.
+        # later pass of the step reads them instead of re-evaluating the kernel. The gradient is kept
+        # as the scalar s_ij with V grad W_ij = s_ij (x_i - x_j) (positions do not change between the
+        # density phase and the solves): a pass streams 4 bytes per pair instead of 12, and the x_j it
+        # gathers lie next to the v_j or kappa_j it gathers anyway.
         self.w = ti.field(real, (n, grid.max_neighbors))                   # W_ij
-        self.grad_w = ti.Vector.field(3, real, (n, grid.max_neighbors))   # V grad W_ij
+        self.grad_w_scale = ti.field(real, (n, grid.max_neighbors))       # s_ij = V (dW/dr)(r_ij) / r_ij
         # Only the warm-start values outlive a step, so only they follow particle reordering.
         particles.register(self.stiffness, "stiffness")
         particles.register(self.stiffness_v, "stiffness_v")
@@ -63,13 +66,15 @@ class DFSPH:
     # ------------------------------------------------------------------ density and factor
     @ti.func
     def _density_task(self, i, k, j, sums: ti.template()):
-        """One pass per step: W sum; W_ij and V grad W_ij cached per pair for every later pass."""
+        """One pass per step: W sum; W_ij and s_ij cached per pair for every later pass."""
         xij = self.p.x[i] - self.p.x[j]
-        w = cubic_w(xij.norm(), self.h)
+        r = xij.norm()
+        w = cubic_w(r, self.h)
         self.w[i, k] = w
         sums[0] += w
-        g = self.p.volume * cubic_grad_w(xij, self.h)
-        self.grad_w[i, k] = g
+        scale = self.p.volume * cubic_grad_w_over_r(r, self.h)
+        self.grad_w_scale[i, k] = scale
+        g = scale * xij                    # = _grad_w(i, k, j)
         sums[1] += g[0]
         sums[2] += g[1]
         sums[3] += g[2]
@@ -78,7 +83,7 @@ class DFSPH:
     @ti.kernel
     def compute_density_and_factor(self):
         """rho, the DFSPH factor alpha_i = 1 / (|d rho_hat/d x_i|^2 + sum_j |V grad W_ij|^2), and
-        the per-pair W_ij and V grad W_ij (valid until the next neighbour build)."""
+        the per-pair W_ij and s_ij (valid until the next neighbour build or advection)."""
         for i in range(self.p.n[None]):
             sums = ti.Vector([cubic_w(0.0, self.h), 0.0, 0.0, 0.0, 0.0])
             self.grid.for_all_neighbor_slots(i, self._density_task, sums)
@@ -91,8 +96,13 @@ class DFSPH:
 
     # ------------------------------------------------------------------ shared pieces
     @ti.func
+    def _grad_w(self, i, k, j):
+        """V grad W_ij of list slot k (neighbour j) from the cached s_ij."""
+        return self.grad_w_scale[i, k] * (self.p.x[i] - self.p.x[j])
+
+    @ti.func
     def _rate_task(self, i, k, j, rate: ti.template()):
-        rate += (self.p.v[i] - self.p.v[j]).dot(self.grad_w[i, k])
+        rate += (self.p.v[i] - self.p.v[j]).dot(self._grad_w(i, k, j))
 
     @ti.func
     def _density_rate(self, i):
@@ -103,63 +113,68 @@ class DFSPH:
 
     @ti.func
     def _pressure_task(self, i, k, j, acc: ti.template()):
-        acc -= (self.kappa[i] + self.kappa[j]) * self.grad_w[i, k]
+        acc -= (self.kappa[i] + self.kappa[j]) * self._grad_w(i, k, j)
+
+    @ti.func
+    def _accelerate(self, i, dt):
+        """v_i += dt a_i with the current kappa; accumulates the boundary's pressure weight."""
+        acc = ti.Vector([0.0, 0.0, 0.0]) * self.p.rho[i]
+        self.grid.for_all_neighbor_slots(i, self._pressure_task, acc)
+        self.boundary.pressure_weight[i] += self.p.mass * self.kappa[i]
+        self.p.v[i] += dt * (acc - self.kappa[i] * self.p.grad_rho_b[i])
+
+    @ti.func
+    def _set_increment(self, i, scale):
+        """This iteration's stiffness increment rho_adv_i alpha_i and the kappa it applies, scale times it
+        (written by the predict kernels, so that a correction is one pass over the particles)."""
+        self.increment[i] = self.rho_adv[i] * self.factor[i]
+        self.kappa[i] = scale * self.increment[i]
 
     @ti.kernel
-    def _apply(self, source: ti.template(), scale: float, dt: float):
-        """v_i += dt a_i with kappa_i = scale * source_i; accumulates the boundary's pressure weight."""
+    def _correct(self, stiffness: ti.template(), dt: float):
+        """Apply the last prediction's kappa; its increment summed into ``stiffness``."""
         for i in range(self.p.n[None]):
-            self.kappa[i] = scale * source[i]
-        for i in range(self.p.n[None]):
-            acc = ti.Vector([0.0, 0.0, 0.0]) * self.p.rho[i]
-            self.grid.for_all_neighbor_slots(i, self._pressure_task, acc)
-            self.boundary.pressure_weight[i] += self.p.mass * self.kappa[i]
-            self.p.v[i] += dt * (acc - self.kappa[i] * self.p.grad_rho_b[i])
-
-    @ti.kernel
-    def _add_increment(self, stiffness: ti.template()):
-        """This iteration's stiffness increment (rho_adv - target) alpha_i, summed into ``stiffness``."""
-        for i in range(self.p.n[None]):
-            k = self.rho_adv[i] * self.factor[i]
-            self.increment[i] = k
-            stiffness[i] += k
+            stiffness[i] += self.increment[i]
+            self._accelerate(i, dt)
 
     def _iterate(self, predict, stiffness, scale, dt, tolerance, max_iterations, min_iterations):
         """Warm start, then predict / correct until the average error is within tolerance; the
         applied kappa is scale * stiffness."""
         n = max(self.p.num_active, 1)
         if self.cfg.warm_start:
-            predict(dt)
-            self._warm_start(stiffness)
-            self._apply(stiffness, scale, dt)
+            predict(dt, scale)
+            self._warm_start(stiffness, scale, dt)
         else:
             stiffness.fill(0)
         iterations = 0
         while iterations < max_iterations:
-            predict(dt)
+            predict(dt, scale)
             if iterations >= min_iterations and self.error_sum[None] / n <= tolerance:
                 break
-            self._add_increment(stiffness)
-            self._apply(self.increment, scale, dt)
+            self._correct(stiffness, dt)
             iterations += 1
         return iterations
 
     @ti.kernel
-    def _warm_start(self, stiffness: ti.template()):
-        """Half the last step's stiffness where the prediction without it needs the solver, else 0."""
+    def _warm_start(self, stiffness: ti.template(), scale: float, dt: float):
+        """Half the last step's stiffness where the prediction without it needs the solver, else 0; applied."""
         for i in range(self.p.n[None]):
             stiffness[i] = 0.5 * stiffness[i] if self.rho_adv[i] > 0.0 else 0.0
+            self.kappa[i] = scale * stiffness[i]
+        for i in range(self.p.n[None]):
+            self._accelerate(i, dt)
 
     # ------------------------------------------------------------------ density solver
     @ti.kernel
-    def _predict_density(self, dt: float):
+    def _predict_density(self, dt: float, scale: float):
         """The predicted compression max(rho_hat*, 1) - 1 (never tension), summed as the error;
-        rho_adv = compression / dt^2, so rho_adv alpha is a kappa."""
+        rho_adv = compression / dt^2, so rho_adv alpha is a kappa (the increment, applied as scale times it)."""
         self.error_sum[None] = 0.0
         for i in range(self.p.n[None]):
             predicted = self.p.rho[i] / self.p.rho0 + dt * self._density_rate(i)
             compression = ti.max(predicted, 1.0) - 1.0
             self.rho_adv[i] = compression / (dt * dt)
+            self._set_increment(i, scale)
             self.error_sum[None] += compression
 
     def solve_density(self, dt: float) -> int:
@@ -176,15 +191,16 @@ class DFSPH:
 
     # ------------------------------------------------------------------ divergence solver
     @ti.kernel
-    def _predict_divergence(self, dt: float):
+    def _predict_divergence(self, dt: float, scale: float):
         """rho_adv = max(D rho_hat / Dt, 0) for particles with enough neighbours (rho_adv alpha is
-        a kappa_v dt)."""
+        a kappa_v dt, the increment, applied as scale times it)."""
         self.error_sum[None] = 0.0
         for i in range(self.p.n[None]):
             rate = 0.0 * self.p.rho[i]
             if self.grid.num_neighbors[i] >= MIN_NEIGHBORS_DIVERGENCE:
                 rate = ti.max(self._density_rate(i), 0.0)
             self.rho_adv[i] = rate
+            self._set_increment(i, scale)
             self.error_sum[None] += rate
 
     def solve_divergence(self, dt: float) -> int:

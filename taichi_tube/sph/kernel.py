@@ -27,20 +27,24 @@ def cubic_w(r, h):
 
 
 @ti.func
-def cubic_grad_w(rvec, h):
-    """Gradient of W(|rvec|) with respect to rvec (zero at rvec = 0)."""
-    rl = rvec.norm()
-    q = rl / h
+def cubic_grad_w_over_r(r, h):
+    """dW/dr / r for a distance r >= 0 (zero at r = 0): grad W(rvec) = cubic_grad_w_over_r(|rvec|) rvec."""
+    q = r / h
     l = 48.0 / (math.pi * h * h * h)
-    res = rvec * 0.0
-    if rl > 1.0e-9 * h and q <= 1.0:
-        gradq = rvec / (rl * h)
+    res = 0.0 * q
+    if r > 1.0e-9 * h and q <= 1.0:
         if q <= 0.5:
-            res = l * q * (3.0 * q - 2.0) * gradq
+            res = l * q * (3.0 * q - 2.0) / (r * h)
         else:
             f = 1.0 - q
-            res = -l * f * f * gradq
+            res = -l * f * f / (r * h)
     return res
+
+
+@ti.func
+def cubic_grad_w(rvec, h):
+    """Gradient of W(|rvec|) with respect to rvec (zero at rvec = 0)."""
+    return cubic_grad_w_over_r(rvec.norm(), h) * rvec
 
 
 def cubic_w_np(r, h):
@@ -61,10 +65,14 @@ def cubic_dw_dr_np(r, h):
     return np.where(q <= 0.5, inner, np.where(q <= 1.0, outer, 0.0))
 
 
+def cubic_grad_w_over_r_np(r, h):
+    """numpy twin of :func:`cubic_grad_w_over_r`; r any array of distances."""
+    r = np.asarray(r, dtype=np.float64)
+    safe = np.where(r > 1.0e-9 * h, r, 1.0)
+    return np.where(r > 1.0e-9 * h, cubic_dw_dr_np(r, h) / safe, 0.0)
+
+
 def cubic_grad_w_np(rvec, h):
     """numpy twin of :func:`cubic_grad_w`; rvec of shape (..., 3)."""
     rvec = np.asarray(rvec, dtype=np.float64)
-    rl = np.linalg.norm(rvec, axis=-1)
-    safe = np.where(rl > 1.0e-9 * h, rl, 1.0)
-    scale = np.where(rl > 1.0e-9 * h, cubic_dw_dr_np(rl, h) / safe, 0.0)
-    return rvec * scale[..., None]
+    return rvec * cubic_grad_w_over_r_np(np.linalg.norm(rvec, axis=-1), h)[..., None]
