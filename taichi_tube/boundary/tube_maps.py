@@ -139,36 +139,38 @@ class TubeMapsBoundary(BoundaryMethod):
     def _update_junctions(self):
         for i in range(self.p.n[None]):
             count = ti.min(self.contact_count[i], MAX_CONTACTS)
-            rho_b = 0.0 * self.p.rho_b[i]
-            grad = 0.0 * self.p.grad_rho_b[i]
-            vb_dot_grad = 0.0 * rho_b
-            for k in range(count):
-                n_k, v_k, a_k = self.contact_normal[i, k], self.contact_velocity[i, k], self.contact_dist[i, k]
-                for l in range(k + 1, count):
-                    n_l, v_l, a_l = self.contact_normal[i, l], self.contact_velocity[i, l], self.contact_dist[i, l]
-                    c, dc_dk, dc_dl = self.junctions.pair(a_k, a_l, -n_k.dot(n_l), self.h)
-                    g_k, g_l = -dc_dk * n_k, -dc_dl * n_l
-                    rho_b -= c
-                    grad += g_k + g_l
-                    vb_dot_grad += v_k.dot(g_k) + v_l.dot(g_l)
-                    self._add_to_contact(i, k, -0.5 * c, g_k)     # the over-count, half to each
-                    self._add_to_contact(i, l, -0.5 * c, g_l)
-                    for q in range(l + 1, count if ti.static(self.has_corners) else 0):
-                        n_q = self.contact_normal[i, q]
-                        w = (self._perpendicular(n_k.dot(n_l)) * self._perpendicular(n_k.dot(n_q))
-                             * self._perpendicular(n_l.dot(n_q)))
-                        if w > 0.0:
-                            d, dd_dk, dd_dl, dd_dq = self.junctions.corner(a_k, a_l, self.contact_dist[i, q], self.h)
-                            f_k, f_l, f_q = w * dd_dk * n_k, w * dd_dl * n_l, w * dd_dq * n_q
-                            rho_b += w * d
-                            grad += f_k + f_l + f_q
-                            vb_dot_grad += v_k.dot(f_k) + v_l.dot(f_l) + self.contact_velocity[i, q].dot(f_q)
-                            self._add_to_contact(i, k, w * d / 3.0, f_k)     # a third to each
-                            self._add_to_contact(i, l, w * d / 3.0, f_l)
-                            self._add_to_contact(i, q, w * d / 3.0, f_q)
-            self.p.rho_b[i] += rho_b
-            self.p.grad_rho_b[i] += grad
-            self.vb_dot_grad[i] += vb_dot_grad
+            if count >= 2:        # a junction needs two contacts: most particles have fewer
+                rho_b = 0.0 * self.p.rho_b[i]
+                grad = 0.0 * self.p.grad_rho_b[i]
+                vb_dot_grad = 0.0 * rho_b
+                for k in range(count):
+                    n_k, v_k, a_k = self.contact_normal[i, k], self.contact_velocity[i, k], self.contact_dist[i, k]
+                    for l in range(k + 1, count):
+                        n_l, v_l, a_l = self.contact_normal[i, l], self.contact_velocity[i, l], self.contact_dist[i, l]
+                        c, dc_dk, dc_dl = self.junctions.pair(a_k, a_l, -n_k.dot(n_l), self.h)
+                        g_k, g_l = -dc_dk * n_k, -dc_dl * n_l
+                        rho_b -= c
+                        grad += g_k + g_l
+                        vb_dot_grad += v_k.dot(g_k) + v_l.dot(g_l)
+                        self._add_to_contact(i, k, -0.5 * c, g_k)     # the over-count, half to each
+                        self._add_to_contact(i, l, -0.5 * c, g_l)
+                        for q in range(l + 1, count if ti.static(self.has_corners) else 0):
+                            n_q = self.contact_normal[i, q]
+                            w = (self._perpendicular(n_k.dot(n_l)) * self._perpendicular(n_k.dot(n_q))
+                                 * self._perpendicular(n_l.dot(n_q)))
+                            if w > 0.0:
+                                a_q = self.contact_dist[i, q]
+                                d, dd_dk, dd_dl, dd_dq = self.junctions.corner(a_k, a_l, a_q, self.h)
+                                f_k, f_l, f_q = w * dd_dk * n_k, w * dd_dl * n_l, w * dd_dq * n_q
+                                rho_b += w * d
+                                grad += f_k + f_l + f_q
+                                vb_dot_grad += v_k.dot(f_k) + v_l.dot(f_l) + self.contact_velocity[i, q].dot(f_q)
+                                self._add_to_contact(i, k, w * d / 3.0, f_k)     # a third to each
+                                self._add_to_contact(i, l, w * d / 3.0, f_l)
+                                self._add_to_contact(i, q, w * d / 3.0, f_q)
+                self.p.rho_b[i] += rho_b
+                self.p.grad_rho_b[i] += grad
+                self.vb_dot_grad[i] += vb_dot_grad
 
     @ti.func
     def _perpendicular(self, cos_angle):
