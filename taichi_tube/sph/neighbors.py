@@ -226,15 +226,14 @@ class NeighborGrid:
     @ti.kernel
     def _build(self, x: ti.template(), n: ti.template()):
         count = n[None]
-        # 1. cells and per-cell slots
-        for c in range(self.num_cells):
-            self._cell_count[c] = 0
+        # 1. cells and per-cell slots (the counts are zero here: the last build's step 2 zeroed them)
         for i in range(count):
             c = self._cell_of(x[i])
             cell = self._linear(c[0], c[1], c[2])
             self._particle_cell[i] = cell
             self._slot[i] = ti.atomic_add(self._cell_count[cell], 1)
-        # 2. exclusive prefix sum of cell counts: inside blocks, then over block totals
+        # 2. exclusive prefix sum of cell counts: inside blocks (cell_start holds the in-block
+        #    start until the cell is sorted), then over block totals
         for b in range(self._num_blocks):
             s = 0
             for c in range(b * _SCAN_BLOCK, ti.min((b + 1) * _SCAN_BLOCK, self.num_cells)):
@@ -244,15 +243,19 @@ class NeighborGrid:
         ti.loop_config(serialize=True)
         for b in range(self._num_blocks):
             self._block_offset[b + 1] += self._block_offset[b]
-        for c in range(self.num_cells):
-            self.cell_start[c] += self._block_offset[c // _SCAN_BLOCK]
         self.cell_start[self.num_cells] = count
-        # scatter, then sort each cell's entries by particle index (insertion sort: cells are small)
+        # scatter, then per cell: its start made global, its entries sorted by particle index
+        # (insertion sort: cells are small), their positions gathered, its count zeroed for the next build
         for i in range(count):
-            self.sorted_index[self.cell_start[self._particle_cell[i]] + self._slot[i]] = i
+            cell = self._particle_cell[i]
+            start = self.cell_start[cell] + self._block_offset[cell // _SCAN_BLOCK]
+            self.sorted_index[start + self._slot[i]] = i
         for c in range(self.num_cells):
-            lo = self.cell_start[c]
-            for a in range(lo + 1, self.cell_start[c + 1]):
+            lo = self.cell_start[c] + self._block_offset[c // _SCAN_BLOCK]
+            hi = lo + self._cell_count[c]
+            self.cell_start[c] = lo
+            self._cell_count[c] = 0
+            for a in range(lo + 1, hi):
                 key = self.sorted_index[a]
                 b = a
                 while b > lo:
@@ -262,8 +265,8 @@ class NeighborGrid:
                     self.sorted_index[b] = prev
                     b -= 1
                 self.sorted_index[b] = key
-        for k in range(count):
-            self._sorted_x[k] = x[self.sorted_index[k]]
+            for a in range(lo, hi):
+                self._sorted_x[a] = x[self.sorted_index[a]]
         # 3. neighbour lists, visiting particles in cell order
         self._overflow[None] = 0
         h2 = self.h * self.h
