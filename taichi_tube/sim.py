@@ -394,7 +394,7 @@ class Simulation:
             "pushed_out_moves": dict(zip(self.parts.solids.names, moves)),
             "mean_pressure_iterations": self.counters["pressure_iterations"] / steps,
             "mean_divergence_iterations": self.counters["divergence_iterations"] / steps,
-            "particles_near_boundary_last_step": int(self.parts.boundary.near_boundary[None]),
+            "particles_near_boundary_last_step": self.parts.boundary.count_near(),
             "particles_inside_solids_at_end": inside,
             "particles_inside_solids_at_end_fraction": inside / max(particles, 1),
             **self.health.summary(),

@@ -77,6 +77,17 @@ def test_mass_is_conserved(column):
     assert sim.particles.mass * len(x) == pytest.approx(scene.particle_mass * len(x0), rel=1e-12)
 
 
+def test_particles_near_the_tank_are_counted(column):
+    """The summary's particles_near_boundary_last_step: those within the boundary's reach of some tank face
+    (signed distance to the face plane) where the last update saw them, counted brute force."""
+    scene, sim, _ = column
+    boundary = sim.parts.boundary
+    x = boundary.evaluated_at.to_numpy()[:sim.particles.num_active]
+    lo, hi = (np.asarray(scene.solids[0].center) + s * np.asarray(scene.solids[0].half_extents) for s in (-1, 1))
+    nearest_face = np.minimum(x - lo, hi - x).min(axis=1)
+    assert 0 < boundary.count_near() == int(np.sum(nearest_face < boundary.reach)) < len(x)
+
+
 def test_non_finite_state_stops_with_step_and_quantity(column):
     scene, sim, _ = column
     v = sim.particles.v.to_numpy()

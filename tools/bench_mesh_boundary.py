@@ -74,7 +74,7 @@ def main(argv=None):
         for state, x in states.items():
             parts.particles.from_numpy(x)
             parts.boundary.update()
-            near = int(parts.boundary.near_boundary[None])
+            near = parts.boundary.count_near()
             print(f"[{mode}] {state}: {len(x)} particles, {near} with a solid within reach")
             results[mode, state] = (report_timed(f"{mode} {state}", parts.boundary.update, args.repeats), len(x), near)
     print(f"\n{args.scene} {' '.join(args.set)}: ms per boundary update (min of {args.repeats}), "

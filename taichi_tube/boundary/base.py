@@ -66,18 +66,19 @@ class BoundaryMethod:
         self.was_pushed = ti.field(ti.i8, n)             # 1: push-out moved this particle (since the reset)
         particles.register(self.was_pushed)              # reordered with the particles
         self.inside = ti.field(ti.i32, ())               # particles found inside a solid (count_inside)
-        self.near_boundary = ti.field(ti.i32, ())        # particles with some contact
-        self.overflow = ti.field(ti.i32, ())             # contacts dropped for lack of slots
+        self.near_boundary = ti.field(ti.i32, ())        # particles with some contact (count_near)
+        self.overflow = ti.field(ti.i32, ())             # contacts dropped for lack of slots (0 between updates)
 
     # ------------------------------------------------------------------ the method's job
     def update(self) -> None:
-        """Fill rho_b, grad_rho_b, vb_dot_grad and the contacts for the current positions."""
-        self.near_boundary[None] = 0
-        self.overflow[None] = 0
+        """Fill rho_b, grad_rho_b, vb_dot_grad and the contacts for the current positions (one host read:
+        the dropped contacts, zero unless it raises)."""
         self._update()
-        if self.overflow[None]:
+        dropped = int(self.overflow[None])
+        if dropped:
+            self.overflow[None] = 0
             raise ContactOverflowError(
-                f"boundary: {self.overflow[None]} contact(s) found no slot: some particle is within reach of more "
+                f"boundary: {dropped} contact(s) found no slot: some particle is within reach of more "
                 f"than {MAX_CONTACTS} surface pieces (solids overlapping or packed closer than the support radius "
                 f"{self.h:.4g} m); move the solids apart")
 
@@ -87,6 +88,18 @@ class BoundaryMethod:
     def solid_refreshed(self, o: int) -> None:
         """Solid o's shape changed in its body frame (a deforming mesh, after MeshSet.refresh): a method
         keeping per-solid data (density maps) brings it up to date here; Tube Maps keeps none."""
+
+    def count_near(self) -> int:
+        """Particles with some contact at the last update (a solid within reach)."""
+        self.near_boundary[None] = 0
+        self._count_near()
+        return int(self.near_boundary[None])
+
+    @ti.kernel
+    def _count_near(self):
+        for i in range(self.p.n[None]):
+            if self.contact_count[i] > 0:
+                ti.atomic_add(self.near_boundary[None], 1)
 
     # ------------------------------------------------------------------ helpers for methods (ti.func)
     @ti.func
@@ -124,8 +137,6 @@ class BoundaryMethod:
         self.p.grad_rho_b[i] = grad
         self.vb_dot_grad[i] = vb_dot_grad
         self.evaluated_at[i] = self.p.x[i]
-        if self.contact_count[i] > 0:
-            ti.atomic_add(self.near_boundary[None], 1)
 
     # ------------------------------------------------------------------ safety net
     def push_out(self) -> int:
