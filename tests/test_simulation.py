@@ -77,6 +77,25 @@ def test_mass_is_conserved(column):
     assert sim.particles.mass * len(x) == pytest.approx(scene.particle_mass * len(x0), rel=1e-12)
 
 
+def test_per_pair_kernel_cache_is_w_and_grad_w_of_the_pair(column):
+    """The solver's per-pair cache of the last step (sph/dfsph.py): W_ij and s_ij with V grad W_ij = s_ij (x_i - x_j),
+    at the positions the density phase saw (the boundary's evaluated_at), against the numpy kernels pair by pair."""
+    from taichi_tube.sph.kernel import cubic_grad_w_np, cubic_w_np
+    _, sim, _ = column
+    n, grid, solver = sim.particles.num_active, sim.parts.grid, sim.parts.solver
+    x = sim.parts.boundary.evaluated_at.to_numpy()[:n]
+    count = grid.num_neighbors.to_numpy()[:n]
+    slots = np.arange(grid.max_neighbors)[None, :] < count[:, None]
+    i, k = np.nonzero(slots)
+    j = grid.neighbors.to_numpy()[:n, :grid.max_neighbors][i, k]
+    d = x[i] - x[j]
+    assert len(i) > 10 * n
+    assert solver.w.to_numpy()[i, k] == pytest.approx(cubic_w_np(np.linalg.norm(d, axis=1), solver.h), rel=1e-12)
+    grad = solver.grad_w_scale.to_numpy()[i, k][:, None] * d
+    expected = sim.particles.volume * cubic_grad_w_np(d, solver.h)
+    assert np.abs(grad - expected).max() < 1e-12 * np.abs(expected).max()
+
+
 def test_particles_near_the_tank_are_counted(column):
     """The summary's particles_near_boundary_last_step: those within the boundary's reach of some tank face
     (signed distance to the face plane) where the last update saw them, counted brute force."""
