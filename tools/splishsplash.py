@@ -201,7 +201,8 @@ def dam_break_scene(*, particle_radius, tank_min, tank_max, block_min, block_max
 # ----------------------------------------------------------------------------- running
 
 def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 3600.0,
-              positions: bool = False, cache_dir=None, boundary_density: bool = False) -> dict:
+              positions: bool = False, cache_dir=None, boundary_density: bool = False,
+              trajectory_every: int = 0) -> dict:
     """Run `scene` for exactly `steps` fixed time steps in a child process; return its numbers.
 
     Keys: n_fluid_particles, n_boundary_particles (Akinci only), particle_mass, particle_volume,
@@ -223,12 +224,17 @@ def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 360
     boundary particle's volume V_B [m^3] and position x_b (0 and the origin where it has none).
     cache_dir: None runs with --no-cache (every map is built); a folder becomes the scene's Cache/
     (a symlink), so a rerun of the same scene loads its maps / boundary samples from there instead.
+    trajectory_every=k > 0 adds trajectory, the fluid positions after every k-th step, a float32
+    (steps // k, n, 3) array, and trajectory_steps, those steps (1-based); the copies are left out of
+    loop_s (which is then the sum of the steps' own times).
     """
     _require()
     if not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps must be a positive int, got {steps!r}")
     if not isinstance(threads, int) or threads < 1:
         raise ValueError(f"threads must be a positive int (OMP_NUM_THREADS), got {threads!r}")
+    if not isinstance(trajectory_every, int) or trajectory_every < 0:
+        raise ValueError(f"trajectory_every must be an int >= 0 (0: none), got {trajectory_every!r}")
     env = dict(os.environ, OMP_NUM_THREADS=str(threads))
     env["LD_PRELOAD"] = ":".join(p for p in (_preload(), os.environ.get("LD_PRELOAD", "")) if p)
     with tempfile.TemporaryDirectory(prefix="splishsplash_") as tmp:
@@ -239,6 +245,8 @@ def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 360
             cmd.append("--positions")
         if boundary_density:
             cmd.append("--boundary-density")
+        if trajectory_every:
+            cmd.append(f"--trajectory-every={trajectory_every}")
         if cache_dir is not None:
             cache = pathlib.Path(cache_dir).resolve()
             if not cache.is_dir():
@@ -255,6 +263,8 @@ def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 360
         if positions:
             result["x0"] = np.load(folder / "x0.npy")
             result["x"] = np.load(folder / "x.npy")
+        if trajectory_every:
+            result["trajectory"] = np.load(folder / "trajectory.npy")
         if boundary_density:
             for key in ("rho_b", "boundary_volume", "boundary_xj"):
                 if (folder / f"{key}.npy").is_file():
@@ -262,7 +272,8 @@ def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 360
     return result
 
 
-def _worker(folder: pathlib.Path, steps: int, want_positions: bool, use_cache: bool, want_rho_b: bool = False):
+def _worker(folder: pathlib.Path, steps: int, want_positions: bool, use_cache: bool, want_rho_b: bool = False,
+            trajectory_every: int = 0):
     """Child process: init, deferred init (maps), then exactly `steps` timeStepNoGUI() calls."""
     import pysplishsplash as sph
 
@@ -297,13 +308,17 @@ def _worker(folder: pathlib.Path, steps: int, want_positions: bool, use_cache: b
     if want_positions:
         np.save(folder / "x0.npy", fluid_positions(fm))
     before = timers()
-    step_s = []
+    step_s, trajectory = [], []
     loop_start = time.perf_counter()
-    for _ in range(steps):
+    for k in range(1, steps + 1):
         t = time.perf_counter()
         base.timeStepNoGUI()
         step_s.append(time.perf_counter() - t)
-    loop_s = time.perf_counter() - loop_start
+        if trajectory_every and k % trajectory_every == 0:
+            trajectory.append(np.array(fm.getFieldBuffer("position"), dtype=np.float32)[:fm.numActiveParticles()])
+    loop_s = sum(step_s) if trajectory_every else time.perf_counter() - loop_start
+    if trajectory_every:
+        np.save(folder / "trajectory.npy", np.stack(trajectory) if trajectory else np.zeros((0, 0, 3), np.float32))
     if want_positions:
         np.save(folder / "x.npy", fluid_positions(fm))
     if want_rho_b:
@@ -345,7 +360,8 @@ def _worker(folder: pathlib.Path, steps: int, want_positions: bool, use_cache: b
         "particle_mass": float(fm.getMass(0)), "particle_volume": float(fm.getVolume(0)),
         "density0": float(fm.getDensity0()), "particle_radius": float(sim.getParticleRadius()),
         "support_radius": float(sim.getSupportRadius()), "time_step": float(tm.getTimeStepSize()),
-        "steps": steps, "sim_time": float(tm.getTime()), "threads": int(os.environ.get("OMP_NUM_THREADS", "0")),
+        "steps": steps, "sim_time": float(tm.getTime()),
+        "trajectory_steps": list(range(trajectory_every, steps + 1, trajectory_every)) if trajectory_every else [], "threads": int(os.environ.get("OMP_NUM_THREADS", "0")),
         "loop_s": loop_s, "ms_per_step": 1e3 * loop_s / steps,
         "step_ms_min": 1e3 * min(step_s), "step_ms_median": 1e3 * float(np.median(step_s)),
         "init_s": {"setup": t1 - t0, "boundary": t2 - t1, "total": t2 - t0},
@@ -391,8 +407,9 @@ def main(argv=None):
     if argv is None:
         argv = sys.argv[1:]
     if argv and argv[0] == "_worker":
+        every = [int(a.split("=", 1)[1]) for a in argv[3:] if a.startswith("--trajectory-every=")]
         _worker(pathlib.Path(argv[1]), int(argv[2]), "--positions" in argv[3:], "--cache" in argv[3:],
-                "--boundary-density" in argv[3:])
+                "--boundary-density" in argv[3:], every[0] if every else 0)
         return
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)
