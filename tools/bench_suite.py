@@ -60,6 +60,7 @@ import bench_scenes as bs  # noqa: E402
 import splishsplash as sps  # noqa: E402
 
 MATCH = 0.10                 # equal error: |ours / theirs - 1| <= MATCH
+ERROR_FLOOR = 1e-6           # % : reached errors below this count as this (logarithms; fluid at rest reaches 0)
 SEARCH_RUNS = 6              # ours' max_error settings tried per target at most
 TRAJECTORY_BYTES = 256e6     # SPlisHSPlasH positions kept for the error, at most (float32)
 
@@ -146,35 +147,49 @@ def _set_max_error(sim, max_error):
     solver.cfg = solver.cfg.model_copy(update={"max_error": float(max_error)})
 
 
+def _log_error(point):
+    return math.log(max(point["error_mean_pct"], ERROR_FLOOR))
+
+
+def _mismatch(point, target):
+    """|ours / target - 1| of a measured point."""
+    return abs(max(point["error_mean_pct"], ERROR_FLOOR) / max(target, ERROR_FLOOR) - 1)
+
+
 def _next_max_error(points, target):
     """The next tolerance to try: log-log interpolation of (max_error -> reached error) through the two
-    points nearest the target, or proportional from the nearest one."""
-    ranked = sorted(points.items(), key=lambda kv: abs(math.log(kv[1]["error_mean_pct"] / target)))
+    points nearest the target, or proportional from the nearest one (at most 8x per try)."""
+    goal = math.log(max(target, ERROR_FLOOR))
+    ranked = sorted(points.items(), key=lambda kv: abs(_log_error(kv[1]) - goal))
     (e1, p1) = ranked[0]
+    slope = 1.0
     if len(ranked) > 1:
         (e2, p2) = ranked[1]
-        slope = (math.log(p1["error_mean_pct"]) - math.log(p2["error_mean_pct"])) / (math.log(e1) - math.log(e2))
-        if slope > 0.05:
-            return float(np.clip(e1 * (target / p1["error_mean_pct"]) ** (1.0 / slope), e1 / 8, e1 * 8))
-    return float(np.clip(e1 * target / p1["error_mean_pct"], e1 / 8, e1 * 8))
+        if e1 != e2:
+            measured = (_log_error(p1) - _log_error(p2)) / (math.log(e1) - math.log(e2))
+            slope = measured if measured > 0.05 else slope
+    return float(np.clip(e1 * math.exp((goal - _log_error(p1)) / slope), e1 / 8, e1 * 8))
 
 
 def _equal_error(sim, scene, spec, error_steps, points, target):
     """Ours at the tolerance whose reached mean error is within MATCH of target [%]."""
     for _ in range(SEARCH_RUNS):
-        near = min(points, key=lambda e: abs(points[e]["error_mean_pct"] / target - 1))
-        if abs(points[near]["error_mean_pct"] / target - 1) <= MATCH:
+        near = min(points, key=lambda e: _mismatch(points[e], target))
+        if _mismatch(points[near], target) <= MATCH:
             break
         e = _next_max_error(points, target)
         _set_max_error(sim, e)
         _restart(sim, scene)
         run = _run_steps(sim, spec["steps"], error_steps)
         points[e] = {**run, **_error_summary(run.pop("errors"), spec["skip"])}
-    near = min(points, key=lambda e: abs(points[e]["error_mean_pct"] / target - 1))
+    near = min(points, key=lambda e: _mismatch(points[e], target))
     _set_max_error(sim, near)
     timed = _best_of(sim, scene, spec["steps"], spec["repeats"])
-    return {"target_pct": target, "max_error": near, "error_mean_pct": points[near]["error_mean_pct"],
-            "matched": abs(points[near]["error_mean_pct"] / target - 1) <= MATCH, "ms_per_step": timed["ms_per_step"],
+    reached = points[near]["error_mean_pct"]
+    # DFSPH takes at least its minimum iterations: fluid that reaches less error there cannot be loosened to match
+    status = "yes" if _mismatch(points[near], target) <= MATCH else "ours tighter" if reached < target else "NO"
+    return {"target_pct": target, "max_error": near, "error_mean_pct": reached, "matched": status,
+            "ms_per_step": timed["ms_per_step"],
             "iterations": timed["iterations"]}
 
 
@@ -292,16 +307,19 @@ def whole_ours(scene_path, sets, steps, tmp, threads):
     return {"cold_s": times[0], "warm_s": times[1], "manifest": json.loads((out / "manifest.json").read_text())}
 
 
-def whole_theirs(scene, variant, steps, tmp, threads, timeout):
-    """Wall seconds of SPlisHSPlasH's child (start-up, maps, steps, VTK frames) with an empty map cache
-    (cold) and with the cache that run filled (warm)."""
+def whole_theirs(scene, variant, steps, tmp, threads, timeout, cache, cold=True):
+    """Wall seconds of SPlisHSPlasH's child (start-up, maps, steps, VTK frames): warm with the suite's map
+    cache ``cache`` (filled by the per-step runs), cold (unless ``cold`` is False) with an empty one."""
     folder = pathlib.Path(tempfile.mkdtemp(dir=tmp, prefix="theirs_whole_"))
     config = bs.their_scene(scene, *variant, folder, export=True)
-    cache = folder / "cache"
-    cache.mkdir()
-    cold, _ = _timed(lambda: sps.run_scene(config, steps, threads=threads, cache_dir=cache, timeout=timeout))
-    warm, _ = _timed(lambda: sps.run_scene(config, steps, threads=threads, cache_dir=cache, timeout=timeout))
-    return {"cold_s": cold, "warm_s": warm}
+    out = {"warm_s": _timed(lambda: sps.run_scene(config, steps, threads=threads, cache_dir=cache,
+                                                   timeout=timeout))[0]}
+    if cold:
+        empty = folder / "cache"
+        empty.mkdir()
+        out["cold_s"] = _timed(lambda: sps.run_scene(config, steps, threads=threads, cache_dir=empty,
+                                                     timeout=timeout))[0]
+    return out
 
 
 # ============================================================================ the suite
@@ -341,7 +359,8 @@ def suite(args, tmp, log):
             ours.update({k: v for k, v in whole_ours(path, [], args.steps, tmp, args.threads).items()
                          if k != "manifest"})
             for v, t in theirs.items():
-                t.update(whole_theirs(scene, v, args.steps, tmp, args.threads, args.timeout))
+                t.update(whole_theirs(scene, v, args.steps, tmp, args.threads, args.timeout, cache,
+                                      cold=v[0] != 1 or args.cold_density_maps))
         results.append({"scene": name, "about": scene.about, "particles": scene.particles(), "ours": ours,
                         "theirs": {bs.variant_label(*v): t for v, t in theirs.items()}})
     return results
@@ -358,14 +377,14 @@ def suite_tables(results, steps):
         rows.append([r["scene"], r["particles"], "ours (tube maps o2)", _f(o["ms_per_step"]), "1.00",
                      _f(o["iterations"], 1), _f(o.get("error_mean_pct"), 4), _f(o.get("error_max_pct"), 3),
                      _f(o["mean_dt_ms"], 3), _f(o.get("warm_s"), 1), _f(o.get("cold_s"), 1),
-                     _f(o["peak_rss_bytes"] / 2**20, 0)])
+                     _f(o["peak_rss_bytes"] / 2**20, 0), _f(o["build_and_warmup_s"], 1)])
         for label, t in r["theirs"].items():
             rows.append([r["scene"], t["particles"], f"SPlisHSPlasH {label}", _f(t["ms_per_step"]),
                          _f(o["ms_per_step"] / t["ms_per_step"]), _f(t["iterations"], 1),
                          _f(t.get("error_mean_pct"), 4), _f(t.get("error_max_pct"), 3), _f(t["mean_dt_ms"], 3),
-                         _f(t.get("warm_s"), 1), _f(t.get("cold_s"), 1), "-"])
+                         _f(t.get("warm_s"), 1), _f(t.get("cold_s"), 1), "-", _f(t["init_boundary_s"], 1)])
     tables = [("suite", ["scene", "particles", "simulator", "ms/step", "ours/this", "iters", "err mean %",
-                         "err max %", "dt ms", "warm s", "cold s", "peak RSS MB"], rows)]
+                         "err max %", "dt ms", "warm s", "cold s", "peak RSS MB", "build / map s"], rows)]
     phase_rows = []
     for r in results:
         phase_rows.append([r["scene"], "ours", ", ".join(f"{k} {v:.2f}" for k, v in r["ours"]["phases"].items())])
@@ -377,8 +396,8 @@ def suite_tables(results, steps):
     for r in results:
         for match, (label, t) in zip(r["ours"].get("equal_error", []), r["theirs"].items()):
             eq_rows.append([r["scene"], label, _f(t["error_mean_pct"], 4), _f(t["ms_per_step"]),
-                            _f(match["max_error"], 4), _f(match["error_mean_pct"], 4), "yes" if match["matched"] else
-                            "NO", _f(match["ms_per_step"]), _f(match["iterations"], 1),
+                            _f(match["max_error"], 4), _f(match["error_mean_pct"], 4), match["matched"],
+                            _f(match["ms_per_step"]), _f(match["iterations"], 1),
                             _f(match["ms_per_step"] / t["ms_per_step"])])
     if eq_rows:
         tables.append(("equal_error", ["scene", "SPlisHSPlasH", "their err mean %", "their ms/step",
@@ -580,6 +599,9 @@ def main(argv=None):
     ap.add_argument("--equal-error", action="store_true", help="also ours at each variant's reached error")
     ap.add_argument("--no-wall", action="store_true", help="no whole-command (cold / warm) runs")
     ap.add_argument("--cache", help="SPlisHSPlasH's map cache, kept (their density maps take minutes to build)")
+    ap.add_argument("--cold-density-maps", action="store_true",
+                    help="also time SPlisHSPlasH's density-map variants with an empty map cache (the map is built "
+                         "again: minutes per scene; without it their build time is the 'map s' column)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--timeout", type=float, default=3600.0, help="seconds per child process")
     ap.add_argument("--save", help="folder for results.json and the tables' CSV files")
