@@ -67,33 +67,35 @@ TRAJECTORY_BYTES = 256e6     # SPlisHSPlasH positions kept for the error, at mos
 
 # ============================================================================ ours, in a child process
 def _field_bytes(parts) -> dict:
-    """Bytes of every Taichi field reachable from the scene's parts, by owner (the Parts attribute)."""
+    """Bytes of every Taichi field reachable from the scene's parts, by holder: the Parts attribute and the
+    attribute of it that leads to the field (``solver.stiffness``, ``grid.cell_start``); a field reached twice
+    counts once, for the first holder."""
     import taichi as ti
     from taichi.lang.util import to_numpy_type
-    seen, owners = set(), {}
+    seen, holders = set(), {}
 
-    def walk(obj, owner, depth):
+    def walk(obj, holder, depth):
         if id(obj) in seen or depth > 4:
             return
         seen.add(id(obj))
         if isinstance(obj, (ti.ScalarField, ti.MatrixField)):
             components = obj.n * obj.m if isinstance(obj, ti.MatrixField) else 1
             size = math.prod(obj.shape) * components * np.dtype(to_numpy_type(obj.dtype)).itemsize
-            owners[owner] = owners.get(owner, 0) + size
+            holders[holder] = holders.get(holder, 0) + size
             return
         if isinstance(obj, dict):
-            values = obj.values()
+            items = obj.items()
         elif isinstance(obj, (list, tuple)):
-            values = obj
+            items = enumerate(obj)
         else:
-            values = vars(obj).values() if hasattr(obj, "__dict__") else ()
-        for value in values:
+            items = vars(obj).items() if hasattr(obj, "__dict__") else ()
+        for name, value in items:
             if not isinstance(value, (int, float, str, bytes, np.ndarray)):
-                walk(value, owner, depth + 1)
+                walk(value, f"{holder}.{name}" if depth == 0 else holder, depth + 1)
 
     for owner, value in vars(parts).items():
         walk(value, owner, 0)
-    return owners
+    return holders
 
 
 def _run_steps(sim, steps, error_steps=()):
@@ -425,12 +427,17 @@ def scale_table(results):
         marginal = ((r["peak_rss_bytes"] - small["peak_rss_bytes"]) / (n - small["particles"])
                     if n > small["particles"] else None)
         fields = sum(r["field_bytes"].values())
-        owners = sorted(r["field_bytes"].items(), key=lambda kv: -kv[1])[:4]
+        owners = {}
+        for holder, size in r["field_bytes"].items():
+            owners[holder.split(".")[0]] = owners.get(holder.split(".")[0], 0) + size
+        top = sorted(r["field_bytes"].items(), key=lambda kv: -kv[1])[:4]
         rows.append([r["scene"], n, _f(r["ms_per_step"]), _f(1e6 * r["ms_per_step"] / n, 1),
                      _f(r["peak_rss_bytes"] / 2**20, 0), _f(r["peak_rss_bytes"] / n, 0), _f(marginal, 0),
-                     _f(fields / n, 0), ", ".join(f"{k} {v / n:.0f}" for k, v in owners)])
+                     _f(fields / n, 0), ", ".join(f"{k} {v / n:.0f}" for k, v in sorted(owners.items(),
+                                                                                         key=lambda kv: -kv[1])),
+                     ", ".join(f"{k} {v / n:.0f}" for k, v in top)])
     return [("scale", ["scene", "particles", "ms/step", "ms per M particle-steps", "peak RSS MB", "RSS B/particle",
-                       "marginal RSS B/particle", "field B/particle", "field B/particle by owner"], rows)]
+                       "marginal RSS B/particle", "field B/particle", "by owner", "largest fields"], rows)]
 
 
 def precision(args, tmp, log):
