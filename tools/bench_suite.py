@@ -292,21 +292,26 @@ def _timed(fn):
     return time.perf_counter() - t0, value
 
 
-def whole_ours(scene_path, sets, steps, tmp, threads):
-    """Wall seconds of `python -m taichi_tube run` cold (fresh kernel cache and HOME) and warm (the same
-    again), and the warm run's manifest."""
-    cache, home = (pathlib.Path(tempfile.mkdtemp(dir=tmp, prefix=p)) for p in ("ticache_", "home_"))
-    env = dict(os.environ, TAICHI_TUBE_CACHE_DIR=str(cache), HOME=str(home), OMP_NUM_THREADS=str(threads))
-    times = []
-    for label in ("cold", "warm"):
-        out = pathlib.Path(tmp) / f"run_{label}_{cache.name}"
-        cmd = [sys.executable, "-m", "taichi_tube", "run", str(scene_path), "--steps", str(steps), "--out", str(out),
-               "--no-progress"] + [a for s in sets for a in ("--set", s)]
-        seconds, done = _timed(lambda: subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True))
-        if done.returncode != 0:
-            raise RuntimeError(f"{' '.join(cmd)} failed:\n{done.stdout[-2000:]}\n{done.stderr[-2000:]}")
-        times.append(seconds)
-    return {"cold_s": times[0], "warm_s": times[1], "manifest": json.loads((out / "manifest.json").read_text())}
+def whole_ours(scene_path, sets, steps, tmp):
+    """Wall seconds of `python -m taichi_tube run` cold (a fresh kernel cache and HOME: kernels compiled,
+    mesh grids built, matplotlib's font cache made) and warm (the same caches again)."""
+    env = {"cache": pathlib.Path(tempfile.mkdtemp(dir=tmp, prefix="ticache_")),
+           "home": pathlib.Path(tempfile.mkdtemp(dir=tmp, prefix="home_"))}
+    cold = warm_run(scene_path, sets, steps, tmp, env)["warm_s"]
+    return {"cold_s": cold, "warm_s": warm_run(scene_path, sets, steps, tmp, env)["warm_s"]}
+
+
+def warm_run(scene_path, sets, steps, tmp, env):
+    """Wall seconds of `python -m taichi_tube run` with the kernel cache and HOME of ``env`` (shared, so
+    warm after a first run), and its manifest."""
+    out = pathlib.Path(tempfile.mkdtemp(dir=tmp, prefix="run_"))
+    cmd = [sys.executable, "-m", "taichi_tube", "run", str(scene_path), "--steps", str(steps), "--out", str(out),
+           "--no-progress", "--overwrite"] + [a for s in sets for a in ("--set", s)]
+    seconds, done = _timed(lambda: subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, env=dict(
+        os.environ, TAICHI_TUBE_CACHE_DIR=str(env["cache"]), HOME=str(env["home"]))))
+    if done.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{done.stdout[-2000:]}\n{done.stderr[-2000:]}")
+    return {"warm_s": seconds, "manifest": json.loads((out / "manifest.json").read_text())}
 
 
 def whole_theirs(scene, variant, steps, tmp, threads, timeout, cache, cold=True):
@@ -358,8 +363,7 @@ def suite(args, tmp, log):
             t.update(e)
         if not args.no_wall:
             log(f"{name}: whole commands, cold and warm")
-            ours.update({k: v for k, v in whole_ours(path, [], args.steps, tmp, args.threads).items()
-                         if k != "manifest"})
+            ours.update(whole_ours(path, [], args.steps, tmp))
             for v, t in theirs.items():
                 t.update(whole_theirs(scene, v, args.steps, tmp, args.threads, args.timeout, cache,
                                       cold=v[0] != 1 or args.cold_density_maps))
@@ -471,6 +475,7 @@ class SkipRow:
     scene: str                    # a suite / skip scene name, or a configs/ YAML path
     phases: tuple                 # our timers that hold its cost
     when: str                     # when the code skips it
+    log: str = ""                 # how the run's skipped lines (log and manifest) begin when it is skipped
     on: tuple = ()
     off: tuple | None = None
     whole: bool = False
@@ -478,21 +483,22 @@ class SkipRow:
 
 SKIP_ROWS = [
     SkipRow("solid motion", "sphere_49k", ("solids",), "every solid static (scene.py: PrescribedMotions dropped)",
+            "solid motion:",
             on=("solids[1].motion={type: rotate, axis: [0, 1, 0], angular_velocity: 1.0, center: [1.6, 0.25, 0.5]}",),
             off=()),
     SkipRow("geometry refresh", "configs/stretching_shapes_dam_break.yaml", ("geometry",),
-            "no prescribed deformation (DeformingMeshes empty)"),
+            "no prescribed deformation (DeformingMeshes empty)", "geometry refresh:"),
     SkipRow("boundary, 5 % near", "near5_40k", ("boundary",), "per particle: no contact within h (+ margin)"),
     SkipRow("boundary, 60 % near", "near60_7k", ("boundary",), "per particle: no contact within h (+ margin)"),
     SkipRow("divergence solve", "bulk_49k", ("divergence",), "simulation.solver.divergence_solver: false",
-            off=("simulation.solver.divergence_solver=false",)),
-    SkipRow("viscosity", "bulk_49k", ("forces",), "simulation.viscosity.method: none",
+            "divergence solver:", off=("simulation.solver.divergence_solver=false",)),
+    SkipRow("viscosity", "bulk_49k", ("forces",), "simulation.viscosity.method: none", "viscosity:",
             off=("simulation.viscosity.method=none",)),
     SkipRow("reactions + rigid solver", "configs/floating_box.yaml", ("coupling",),
-            "no dynamic or soft solid (no RigidBodies; forces on solids only on request)",
+            "no dynamic or soft solid (no RigidBodies; forces on solids only on request)", "rigid bodies:",
             on=("simulation.relax_steps=0",)),
     SkipRow("soft solver", "configs/soft_float.yaml", ("coupling", "softbody", "soft_surface"),
-            "no soft solid (no XPBD solver)", on=("simulation.relax_steps=0",)),
+            "no soft solid (no XPBD solver)", "soft bodies:", on=("simulation.relax_steps=0",)),
     SkipRow("export fields", "slab_8k", ("export",), "output.fields: [] (positions only)", off=("output.fields=[]",),
             whole=True),
     SkipRow("wall-pressure export", "slab_8k", ("export",), "no 'pressure' in output.fields, or no solid",
@@ -511,38 +517,50 @@ def _skip_scene(row, steps, tmp):
     return REPO / row.scene
 
 
-def _skip_lines(skipped, phase_words):
-    return "; ".join(line for line in skipped if any(w in line for w in phase_words)) or "-"
+def _skip_lines(skipped, start):
+    return "; ".join(line for line in skipped if start and line.startswith(start)) or "-"
 
 
 def skip_table(args, tmp, log):
+    """Each row's runs; whole-command rows share one kernel cache and HOME, primed by a first (discarded) run
+    per scene, and their runs with the phase on once per scene."""
     rows = [r for r in SKIP_ROWS if not args.only or r.phase in args.only or r.scene in args.only]
-    out = []
+    env = {"cache": pathlib.Path(tempfile.mkdtemp(dir=tmp, prefix="ticache_")),
+           "home": pathlib.Path(tempfile.mkdtemp(dir=tmp, prefix="home_"))}
+    warm_on, seen_lines, out = {}, [], []
     for row in rows:
         path = _skip_scene(row, args.steps, tmp)
         log(f"skip table: {row.phase} on {row.scene}")
         if row.whole:
-            on = whole_ours(path, list(row.on), args.steps, tmp, args.threads)
-            off = whole_ours(path, list(row.on) + list(row.off), args.steps, tmp, args.threads)
+            key = (row.scene, row.on)
+            if key not in warm_on:
+                warm_run(path, list(row.on), args.steps, tmp, env)          # compiles, fills the caches
+                warm_on[key] = warm_run(path, list(row.on), args.steps, tmp, env)
+            on, off = warm_on[key], warm_run(path, list(row.on) + list(row.off), args.steps, tmp, env)
             cost = lambda m: sum(m["timings"].get(p, 0.0) for p in row.phases)   # noqa: E731 (seconds, whole run)
             out.append({"phase": row.phase, "scene": row.scene, "when": row.when, "whole": True,
                         "on_warm_s": on["warm_s"], "off_warm_s": off["warm_s"],
                         "phase_on_s": cost(on["manifest"]) if row.phases else None,
                         "phase_off_s": cost(off["manifest"]) if row.phases else None,
-                        "recorded": _skip_lines(off["manifest"]["skipped"], row.phase.split()[:1]) +
-                        f" (manifest outputs: {sorted(off['manifest'].get('outputs', {}))})"})
+                        "recorded": f"config output.* in the manifest; outputs: "
+                                    f"{', '.join(sorted(off['manifest'].get('outputs', {})))}"})
             continue
         on = run_ours(path, list(row.on), args, tmp, error_steps=[args.steps] if "boundary" in row.phases else ())
-        entry = {"phase": row.phase, "scene": row.scene, "when": row.when, "whole": False,
+        seen_lines += on["skipped"]
+        entry = {"phase": row.phase, "scene": row.scene, "when": row.when, "whole": False, "log": row.log,
                  "particles": on["particles"], "on_ms": on["ms_per_step"],
                  "phase_ms": sum(on["phases"].get(p, 0.0) for p in row.phases), "near_fraction": on.get("near_fraction")}
         if row.off is not None:
             off = run_ours(path, list(row.on) + list(row.off), args, tmp)
+            seen_lines += off["skipped"]
             entry.update(off_ms=off["ms_per_step"], phase_off_ms=sum(off["phases"].get(p, 0.0) for p in row.phases),
-                         recorded=_skip_lines(off["skipped"], [row.phase.split()[0]]))
-        else:
-            entry["recorded"] = "(the phase is absent from scenes without the feature: " + row.when + ")"
+                         recorded=_skip_lines(off["skipped"], row.log))
         out.append(entry)
+    for entry in out:            # a phase only scenes with the feature have: the line every other scene logs
+        if "recorded" not in entry:
+            entry["recorded"] = (_skip_lines(dict.fromkeys(seen_lines), entry["log"]) if entry["log"] else
+                                 "nothing (per particle, inside the boundary phase; the manifest's summary has "
+                                 "particles_near_boundary_last_step)")
     return out
 
 
@@ -556,9 +574,10 @@ def skip_tables(results):
                          else "-", f"{_f(r['on_warm_s'], 1)} -> {_f(r['off_warm_s'], 1)} s ({saving:+.1f} s)"])
             continue
         near = r["near_fraction"]
-        phase = f"{r['phase_ms']:.2f} ms/step" + (f" ({100 * near:.0f} % near, "
-                                                   f"{1e6 * r['phase_ms'] / max(near * r['particles'], 1):.0f} "
-                                                   f"ns per near particle)" if near is not None else "")
+        phase = f"{r['phase_ms']:.2f} ms/step" + (f" ({100 * near:.0f} % near; ns per particle "
+                                                   f"{1e6 * r['phase_ms'] / r['particles']:.0f}, per near particle "
+                                                   f"{1e6 * r['phase_ms'] / max(near * r['particles'], 1):.0f})"
+                                                   if near is not None else "")
         total = (f"{r['on_ms']:.2f} -> {r['off_ms']:.2f} ms/step ({r['on_ms'] - r['off_ms']:+.2f})"
                  if "off_ms" in r else f"{r['on_ms']:.2f} ms/step with it; saving = its phase time")
         rows.append([r["phase"], r["scene"], r["when"], r["recorded"], r["particles"], phase, total])
