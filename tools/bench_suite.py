@@ -619,7 +619,7 @@ def main(argv=None):
                                                     "thinned so SPlisHSPlasH's kept positions stay under 256 MB)")
     ap.add_argument("--theirs", nargs="*", default=["3:0", "3:1", "3:2", "1"], metavar="METHOD[:ORDER]",
                     help="SPlisHSPlasH variants: 3:ORDER tube maps, 1 density maps, 2 volume maps, 0 Akinci; "
-                         "none: ours only")
+                         "--theirs with no value: ours only")
     ap.add_argument("--their-wall-offset", type=float, default=0.0,
                     help="boundary.wall_offset of the Simulation that measures SPlisHSPlasH's particles")
     ap.add_argument("--equal-error", action="store_true", help="also ours at each variant's reached error")
