@@ -200,9 +200,11 @@ def dam_break_scene(*, particle_radius, tank_min, tank_max, block_min, block_max
 
 # ----------------------------------------------------------------------------- running
 
-def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 3600.0,
-              positions: bool = False, cache_dir=None, boundary_density: bool = False) -> dict:
-    """Run `scene` for exactly `steps` fixed time steps in a child process; return its numbers.
+def run_scene(scene: dict, steps: int | None, *, threads: int = 2, timeout: float = 3600.0,
+              positions: bool = False, cache_dir=None, boundary_density: bool = False,
+              end_time: float | None = None, sample_every: float | None = None) -> dict:
+    """Run `scene` for exactly `steps` time steps (or, with steps None, until its clock reaches `end_time`)
+    in a child process; return its numbers.
 
     Keys: n_fluid_particles, n_boundary_particles (Akinci only), particle_mass, particle_volume,
     density0, support_radius, time_step, sim_time; loop_s (wall time of the stepping loop only) and
@@ -223,10 +225,19 @@ def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 360
     boundary particle's volume V_B [m^3] and position x_b (0 and the origin where it has none).
     cache_dir: None runs with --no-cache (every map is built); a folder becomes the scene's Cache/
     (a symlink), so a rerun of the same scene loads its maps / boundary samples from there instead.
+    sample_every [s] adds "series": {"t" (k,), "x" (k, n, 3) float32: the fluid positions at t = 0 and after
+    the first step at or past each multiple of sample_every, "bodies" (k, n_bodies, 3): each boundary model's
+    rigid body position (its centre of mass for a dynamic one), "step_dt", "step_ms" (each timeStepNoGUI's
+    wall time), "iterations", "iterations_v" (per step, from its "DFSPH - iterations(V)" counters)}.
     """
     _require()
-    if not isinstance(steps, int) or steps < 1:
-        raise ValueError(f"steps must be a positive int, got {steps!r}")
+    if steps is None:
+        if end_time is None or not end_time > 0:
+            raise ValueError(f"give steps (a positive int) or end_time > 0, got steps None, end_time {end_time!r}")
+    elif not isinstance(steps, int) or steps < 1 or end_time is not None:
+        raise ValueError(f"steps must be a positive int (and end_time None), got {steps!r}, {end_time!r}")
+    if sample_every is not None and not sample_every > 0:
+        raise ValueError(f"sample_every must be > 0 seconds, got {sample_every!r}")
     if not isinstance(threads, int) or threads < 1:
         raise ValueError(f"threads must be a positive int (OMP_NUM_THREADS), got {threads!r}")
     env = dict(os.environ, OMP_NUM_THREADS=str(threads))
@@ -234,7 +245,10 @@ def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 360
     with tempfile.TemporaryDirectory(prefix="splishsplash_") as tmp:
         folder = pathlib.Path(tmp)
         (folder / "scene.json").write_text(json.dumps(scene, indent=1))
-        cmd = [sys.executable, str(pathlib.Path(__file__).resolve()), "_worker", str(folder), str(steps)]
+        cmd = [sys.executable, str(pathlib.Path(__file__).resolve()), "_worker", str(folder),
+               str(steps) if steps is not None else f"t{end_time!r}"]
+        if sample_every is not None:
+            cmd.append(f"--sample-every={sample_every!r}")
         if positions:
             cmd.append("--positions")
         if boundary_density:
@@ -255,6 +269,9 @@ def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 360
         if positions:
             result["x0"] = np.load(folder / "x0.npy")
             result["x"] = np.load(folder / "x.npy")
+        if sample_every is not None:
+            with np.load(folder / "series.npz") as series:
+                result["series"] = dict(series)
         if boundary_density:
             for key in ("rho_b", "boundary_volume", "boundary_xj"):
                 if (folder / f"{key}.npy").is_file():
@@ -262,8 +279,10 @@ def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 360
     return result
 
 
-def _worker(folder: pathlib.Path, steps: int, want_positions: bool, use_cache: bool, want_rho_b: bool = False):
-    """Child process: init, deferred init (maps), then exactly `steps` timeStepNoGUI() calls."""
+def _worker(folder: pathlib.Path, steps: int | None, want_positions: bool, use_cache: bool, want_rho_b: bool = False,
+            end_time: float | None = None, sample_every: float | None = None):
+    """Child process: init, deferred init (maps), then exactly `steps` timeStepNoGUI() calls (or until the clock
+    reaches `end_time`), sampling the fluid and the bodies every `sample_every` seconds (run_scene)."""
     import pysplishsplash as sph
 
     T, C = sph.Utilities.Timing, sph.Utilities.Counting
@@ -297,13 +316,37 @@ def _worker(folder: pathlib.Path, steps: int, want_positions: bool, use_cache: b
     if want_positions:
         np.save(folder / "x0.npy", fluid_positions(fm))
     before = timers()
-    step_s = []
-    loop_start = time.perf_counter()
-    for _ in range(steps):
+    bodies = [sim.getBoundaryModel(k).getRigidBodyObject() for k in range(sim.numberOfBoundaryModels())]
+    samples = {"t": [], "x": [], "bodies": []}
+
+    def sample():
+        samples["t"].append(float(tm.getTime()))
+        samples["x"].append(np.array(fm.getFieldBuffer("position")[: fm.numActiveParticles()], dtype=np.float32))
+        samples["bodies"].append(np.array([b.getPosition() for b in bodies], dtype=float).reshape(-1, 3))
+
+    def count(name):
+        c = C.m_averageCounts.get(name)
+        return 0.0 if c is None else float(c.sum)
+
+    step_s, step_dt, iterations = [], [], []
+    if sample_every is not None:
+        sample()
+    loop_s = 0.0
+    while (len(step_s) < steps) if steps is not None else (tm.getTime() < end_time - 1e-12):
+        counts, clock = (count("DFSPH - iterations"), count("DFSPH - iterationsV")), tm.getTime()
         t = time.perf_counter()
         base.timeStepNoGUI()
         step_s.append(time.perf_counter() - t)
-    loop_s = time.perf_counter() - loop_start
+        loop_s += step_s[-1]
+        step_dt.append(float(tm.getTime() - clock))
+        iterations.append((count("DFSPH - iterations") - counts[0], count("DFSPH - iterationsV") - counts[1]))
+        if sample_every is not None and tm.getTime() >= sample_every * len(samples["t"]) - 1e-12:
+            sample()
+    steps = len(step_s)
+    if sample_every is not None:
+        np.savez(folder / "series.npz", t=np.array(samples["t"]), x=np.stack(samples["x"]),
+                 bodies=np.stack(samples["bodies"]), step_dt=np.array(step_dt), step_ms=1e3 * np.array(step_s),
+                 iterations=np.array(iterations)[:, 0], iterations_v=np.array(iterations)[:, 1])
     if want_positions:
         np.save(folder / "x.npy", fluid_positions(fm))
     if want_rho_b:
@@ -391,8 +434,11 @@ def main(argv=None):
     if argv is None:
         argv = sys.argv[1:]
     if argv and argv[0] == "_worker":
-        _worker(pathlib.Path(argv[1]), int(argv[2]), "--positions" in argv[3:], "--cache" in argv[3:],
-                "--boundary-density" in argv[3:])
+        flags = dict(a[2:].split("=", 1) for a in argv[3:] if "=" in a)
+        timed = argv[2].startswith("t")
+        _worker(pathlib.Path(argv[1]), None if timed else int(argv[2]), "--positions" in argv[3:],
+                "--cache" in argv[3:], "--boundary-density" in argv[3:], float(argv[2][1:]) if timed else None,
+                float(flags["sample-every"]) if "sample-every" in flags else None)
         return
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)
