@@ -50,6 +50,8 @@ def _surface_parser(sub):
     surf.add_argument("--cube-size", type=float, help="m, marching-cubes cell (default 0.5 particle radii)")
     surf.add_argument("--iso-surface-threshold", type=float, help="colour-field level (default 0.6)")
     surf.add_argument("--smoothing-iterations", type=int, help="weighted Laplacian passes (default 25)")
+    surf.add_argument("--no-clamp-to-tank", dest="clamp_to_tank", action="store_const", const=False, default=None,
+                      help="let the mesh cross the tank's walls (default: output.surface.clamp_to_tank, true)")
 
 
 def _preview_parser(sub):
@@ -129,7 +131,8 @@ def _post(args) -> int:
     from taichi_tube.post.surface import SurfaceError, reconstruct_output
     try:
         if args.command == "surface":
-            keys = ("every", "smoothing_length", "cube_size", "iso_surface_threshold", "smoothing_iterations")
+            keys = ("every", "smoothing_length", "cube_size", "iso_surface_threshold", "smoothing_iterations",
+                    "clamp_to_tank")
             reconstruct_output(args.directory, {k: getattr(args, k) for k in keys})
         else:
             preview(args.directory, args.color, args.axis, args.slice_at, args.every, args.movie, args.fps)

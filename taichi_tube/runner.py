@@ -64,7 +64,8 @@ class _Exporter:
         self.tets = ([out.mesh_series(f"tets_{name}", cell_type="tetra") for name in soft.names]
                      if cfg.tets and soft is not None else [])
         self.surface = (surfaces.SurfaceSeries(out.mesh_series(surfaces.SERIES), cfg.surface,
-                                               sim.scene.simulation.particle_radius, sim.scene.fluid.density0)
+                                               sim.scene.simulation.particle_radius, sim.scene.fluid.density0,
+                                               surfaces.tank_box([s.model_dump() for s in sim.scene.solids]))
                         if cfg.surface is not None else None)
         self.wall_pressure = None              # no solid, no wall: the solver's pressure is exported as it is
         if "pressure" in self.fields and sim.parts.solids.num_solids:

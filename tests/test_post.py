@@ -161,6 +161,31 @@ def test_surface_command_after_the_run_replaces_the_series(result, tmp_path):
     check_surface(meshio.read(out / surface[-1][1]), meshio.read(out / fluid[-1][1]).points, R)
     with pytest.raises(SurfaceError, match="--cube-size"):
         reconstruct_output(out, {"cube_size": -1.0})
+    # a tank whose walls stand 0.25 r off the outermost particles of all frames: the surface, about r outside the
+    # particles, crosses them by about 0.75 r until clamp_to_tank (default) flattens it onto them, closed, so
+    # that it encloses the whole box (the walls cut it off everywhere, rounded edges and corners included)
+    frames = [(meshio.read(out / f).points, meshio.read(out / s).points) for (_, f, _), (_, s, _) in zip(fluid, surface)]
+    lo = np.min([x.min(axis=0) for x, _ in frames], axis=0) - 0.25 * R
+    hi = np.max([x.max(axis=0) for x, _ in frames], axis=0) + 0.25 * R
+
+    def outside(points):            # the farthest a point lies outside the box [lo, hi], in m
+        return float(np.max(np.maximum(lo - points, points - hi)))
+
+    assert max(outside(mesh) for _, mesh in frames) > 0.5 * R
+    update_manifest(out, lambda d: d["config"]["solids"].append(
+        {"name": "tank", "shape": "box", "center": ((lo + hi) / 2).tolist(), "half_extents": ((hi - lo) / 2).tolist(),
+         "container": True}))
+    assert cli(["surface", str(out), "--every", "2", "--smoothing-iterations", "0"]) == 0
+    for _, f, _ in pvd(out / "fluid_surface.pvd"):
+        mesh = meshio.read(out / f)
+        assert outside(mesh.points) <= 1e-12
+        tris = mesh.cells_dict["triangle"]
+        edges = np.sort(np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]]), axis=1)
+        assert np.all(np.unique(edges, axis=0, return_counts=True)[1] == 2)          # still closed
+        a, b, c = (mesh.points[tris[:, k]].astype(float) for k in range(3))
+        assert np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0 == pytest.approx(np.prod(hi - lo), rel=1e-3)
+    box = json.loads((out / "manifest.json").read_text())["config"]["summary"]["surface"]["clamp_box"]
+    np.testing.assert_allclose(np.array(box), [lo, hi], rtol=1e-12)
 
 
 def test_surface_without_pysplashsurf_names_the_key_and_the_install(result, tmp_path, monkeypatch, capsys):

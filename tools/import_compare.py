@@ -2,7 +2,7 @@
 
     python tools/import_compare.py [--only GridModel_NoginaSellan2026 DamBreakModel ...] [--end-time 1.0]
                                    [--sample-every 0.01] [--times 0.25 0.5 0.75 1.0] [--warmup 5]
-                                   [--timeout 1200] [--out outputs/import_compare]
+                                   [--threads 2] [--timeout 1200] [--out outputs/import_compare]
 
 Each scene of the pysplishsplash wheel's bin/data/Scenes named in --only is converted by `taichi-tube import`
 (tools/import_table.py's path), then run, one simulation at a time, back to back:
@@ -15,9 +15,12 @@ Both sides sample the fluid (and the dynamic bodies' centres) at t = 0 and after
 multiple of --sample-every; each quantity (QUANTITIES: the surge front, the fluid's centre of mass, a body's
 centre, all lengths in m) is compared at --times (linear interpolation between samples) and as its largest gap
 over the run, in particle radii. ms/step is the median of the steps' wall times, ours after --warmup steps (the
-first steps compile Taichi kernels), theirs over all (its own timing of timeStepNoGUI); the load average of the
-machine is printed beside each scene. Writes OUT/<scene>.yaml, OUT/<scene>_series.csv (the quantities at every
-sample of each side), OUT/import_compare.json, and prints the tables (markdown).
+first steps compile Taichi kernels), theirs over all (its own timing of timeStepNoGUI), both on --threads threads
+(ours: Taichi's CPU thread pool, TI_CPU_MAX_NUM_THREADS; theirs: OpenMP's, OMP_NUM_THREADS); the load average of
+the machine is printed beside each scene. On a machine busier than its cores, use --threads 1: OpenMP's barriers
+spin, and SPlisHSPlasH on 2 threads ran 6-15 times slower than on 1 at a load of 8 on 2 cores.
+Writes OUT/<scene>.yaml, OUT/<scene>_series.csv (the quantities at every sample of each side),
+OUT/import_compare.json, and prints the tables (markdown).
 """
 import argparse
 import json
@@ -139,20 +142,23 @@ def _ours_worker(yaml_path, end_time, sample_every, out_npz):
     pathlib.Path(out_npz).with_suffix(".json").write_text(json.dumps(info))
 
 
-def run_ours(yaml_path, end_time, sample_every, out: pathlib.Path, timeout) -> tuple[dict, dict]:
-    """(series, info) of our run in a child process (its own Taichi runtime; a crash stays there)."""
+def run_ours(yaml_path, end_time, sample_every, out: pathlib.Path, timeout, threads) -> tuple[dict, dict]:
+    """(series, info) of our run in a child process (its own Taichi runtime on ``threads`` CPU threads; a crash
+    stays there)."""
     npz = out / f"{yaml_path.stem}_ours.npz"
     cmd = [sys.executable, str(pathlib.Path(__file__).resolve()), "_ours", str(yaml_path), repr(end_time),
            repr(sample_every), str(npz)]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    env = dict(os.environ, TI_CPU_MAX_NUM_THREADS=str(threads))
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
     if done.returncode != 0 or not npz.is_file():
         raise RuntimeError(f"our run of {yaml_path} failed (code {done.returncode}):\n{done.stderr[-2000:]}")
     with np.load(npz) as series:
         return dict(series), json.loads(npz.with_suffix(".json").read_text())
 
 
-def run_theirs(sps, doc, end_time, sample_every, timeout) -> dict:
-    return sps.run_scene(doc, None, end_time=end_time, sample_every=sample_every, timeout=timeout)
+def run_theirs(sps, doc, args) -> dict:
+    return sps.run_scene(doc, None, end_time=args.end_time, sample_every=args.sample_every, timeout=args.timeout,
+                         threads=args.threads)
 
 
 # ----------------------------------------------------------------------------- one scene
@@ -173,12 +179,11 @@ def compare(stem, scenes_dir: pathlib.Path, out: pathlib.Path, args, sps) -> dic
     doc = absolute_files(json.loads(path.read_text()), path.parent)
     load = [os.getloadavg()[0]]
     start = time.perf_counter()
-    ours, info = run_ours(yaml_path, args.end_time, args.sample_every, out, args.timeout)
+    ours, info = run_ours(yaml_path, args.end_time, args.sample_every, out, args.timeout, args.threads)
     ours_s = time.perf_counter() - start
     load.append(os.getloadavg()[0])
-    runs = {"imported": run_theirs(sps, as_imported(json.loads(json.dumps(doc))), args.end_time, args.sample_every,
-                                   args.timeout),
-            "shipped": run_theirs(sps, doc, args.end_time, args.sample_every, args.timeout)}
+    runs = {"imported": run_theirs(sps, as_imported(json.loads(json.dumps(doc))), args),
+            "shipped": run_theirs(sps, doc, args)}
     load.append(os.getloadavg()[0])
     r = runs["imported"]["particle_radius"]
     eff = runs["imported"]["effective"]
@@ -216,8 +221,9 @@ def _write_series(path, t_ours, q_ours, t, q):
 
 # ----------------------------------------------------------------------------- tables
 
-def tables(rows, times) -> str:
-    head = ["scene", "load (1 min)", "particles ours/theirs", "t_end s", "steps ours/theirs", "ms/step ours/theirs",
+def tables(rows, times, threads) -> str:
+    head = ["scene", "load (1 min)", "particles ours/theirs", "t_end s", "steps ours/theirs",
+            f"ms/step ours/theirs ({threads} thread{'s' if threads > 1 else ''})",
             "iterations p+v ours/theirs"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in rows:
@@ -258,6 +264,7 @@ def main(argv=None) -> int:
     ap.add_argument("--sample-every", type=float, default=0.01, help="seconds between samples")
     ap.add_argument("--times", type=float, nargs="+", default=None, help="table times (default: end/4 .. end)")
     ap.add_argument("--warmup", type=int, default=5, help="our first steps left out of ms/step (compiles)")
+    ap.add_argument("--threads", type=int, default=2, help="CPU threads of either side")
     ap.add_argument("--timeout", type=float, default=1200.0, help="seconds per run of either side")
     ap.add_argument("--out", default="outputs/import_compare")
     args = ap.parse_args(argv)
@@ -276,7 +283,7 @@ def main(argv=None) -> int:
         print(f"{stem}: ours {row['ours_wall_s']:.0f} s", flush=True)
     (out / "import_compare.json").write_text(json.dumps(rows, indent=1))
     print(f"command: {' '.join(['python', 'tools/import_compare.py'] + argv)}")
-    print(tables(rows, args.times))
+    print(tables(rows, args.times, args.threads))
     return 0
 
 

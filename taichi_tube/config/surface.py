@@ -11,6 +11,10 @@ left out, each follows the run's particle radius r:
   smoothing_iterations   25 weighted Laplacian smoothing passes (splashsurf's recommendation; 0: the raw
                      marching-cubes mesh), with normals smoothed for rendering (point data ``normals``)
 ``every``: a surface after every k-th fluid frame (frames 0, k, 2k, ...).
+``clamp_to_tank``: true (default) keeps the mesh inside the scene's tank, the inner box of its static, axis-aligned
+box containers (post/surface.py: tank_box): the iso-surface lies about r outside the outer particles, so it
+would poke that far through the walls; every vertex is clamped onto the box (the mesh stays closed, the fluid's
+wetted faces flattened onto the walls). No effect without such a container.
 """
 from typing import Optional
 
@@ -28,6 +32,7 @@ class SurfaceConfig(ConfigModel):
     cube_size: Optional[float] = Field(None, gt=0)           # m; None: 0.5 r
     iso_surface_threshold: float = Field(0.6, gt=0)
     smoothing_iterations: int = Field(25, ge=0)
+    clamp_to_tank: bool = True
 
     def lengths(self, particle_radius: float) -> tuple[float, float]:
         """(smoothing length, cube size) in metres for particles of radius ``particle_radius``."""

@@ -11,7 +11,7 @@ length and cube size in multiples of the particle radius: converted here, at one
 ``summary.surface`` records the series' frames, those this process reconstructed (a resumed run redoes only
 the frames after its checkpoint), their seconds, ms per frame and mean triangle count and the run's
 ms per step without export (its phases' sum over its steps), the comparison the reconstruction's cost is
-judged by.
+judged by, and ``clamp_box``: the tank box the meshes were clamped to (output.surface.clamp_to_tank), or None.
 """
 import json
 import time
@@ -44,17 +44,32 @@ def splashsurf():
     return pysplashsurf
 
 
+def tank_box(solids: list[dict]) -> tuple[list[float], list[float]] | None:
+    """(min, max) of the box the fluid is held in: the intersection of the static, axis-aligned box containers
+    among ``solids`` (scene solids as dicts, a manifest's ``config.solids``); None without one."""
+    boxes = [(np.subtract(s["center"], s["half_extents"]), np.add(s["center"], s["half_extents"]))
+             for s in solids
+             if s.get("shape") == "box" and s.get("container") and not np.any(s.get("rotation_deg") or 0.0)
+             and s.get("dynamic") is None and (s.get("motion") or {"type": "static"})["type"] == "static"]
+    if not boxes:
+        return None
+    return np.max([lo for lo, _ in boxes], axis=0).tolist(), np.min([hi for _, hi in boxes], axis=0).tolist()
+
+
 def step_ms(timings: dict, steps: int) -> float:
     """ms per step of the step's own phases (export, checkpoints and surfaces left out)."""
     return 1e3 * sum(s for name, s in timings.items() if name not in NOT_STEP_PHASES) / max(steps, 1)
 
 
 class SurfaceSeries:
-    """Reconstructs and writes the surface after every ``cfg.every``-th fluid frame into ``writer``."""
+    """Reconstructs and writes the surface after every ``cfg.every``-th fluid frame into ``writer``; ``tank``:
+    the scene's tank_box, the box the meshes are clamped to when ``cfg.clamp_to_tank``."""
 
-    def __init__(self, writer: MeshSeriesWriter, cfg: SurfaceConfig, particle_radius: float, rest_density: float):
+    def __init__(self, writer: MeshSeriesWriter, cfg: SurfaceConfig, particle_radius: float, rest_density: float,
+                 tank: tuple | None = None):
         self.pss = splashsurf()
         self.writer, self.cfg = writer, cfg
+        self.clamp_box = tank if cfg.clamp_to_tank else None
         self.radius, self.rest_density = float(particle_radius), float(rest_density)
         self.smoothing_length, self.cube_size = cfg.lengths(self.radius)
         self.seconds = 0.0          # this process's reconstructions (a resumed run's series has earlier frames too)
@@ -77,7 +92,12 @@ class SurfaceSeries:
             iso_surface_threshold=self.cfg.iso_surface_threshold, mesh_cleanup=True,
             mesh_smoothing_iters=smooth or None, mesh_smoothing_weights=smooth > 0, compute_normals=True,
             normals_smoothing_iters=NORMAL_SMOOTHING_ITERATIONS if smooth else None)
-        return mesh.mesh.vertices, mesh.mesh.triangles.astype(np.int64), dict(mesh.point_attributes)
+        vertices = mesh.mesh.vertices
+        if self.clamp_box is not None:
+            # onto the walls, the mesh kept closed: splashsurf's own mesh_aabb_min/max would also drop every
+            # triangle wholly outside the box, the whole wetted face of fluid resting on a wall
+            vertices = np.clip(vertices, *self.clamp_box)
+        return vertices, mesh.mesh.triangles.astype(np.int64), dict(mesh.point_attributes)
 
     def write(self, t: float, x: np.ndarray, velocity: np.ndarray | None = None) -> Path:
         start = time.perf_counter()
@@ -94,7 +114,7 @@ class SurfaceSeries:
                 "step_ms": ms_per_step,
                 "every": self.cfg.every, "smoothing_length": self.smoothing_length, "cube_size": self.cube_size,
                 "iso_surface_threshold": self.cfg.iso_surface_threshold,
-                "smoothing_iterations": self.cfg.smoothing_iterations}
+                "smoothing_iterations": self.cfg.smoothing_iterations, "clamp_box": self.clamp_box}
 
 
 def surface_config(base: dict | None, overrides: dict) -> SurfaceConfig:
@@ -122,7 +142,7 @@ def reconstruct_output(directory, overrides: dict | None = None, log=print) -> d
                            f"cannot be read: {type(e).__name__}: {e}); give the folder a run wrote") from None
     cfg = surface_config(config["output"].get("surface"), overrides or {})
     surfaces = SurfaceSeries(MeshSeriesWriter(directory, SERIES), cfg, config["simulation"]["particle_radius"],
-                             config["fluid"]["density0"])
+                             config["fluid"]["density0"], tank_box(config.get("solids", [])))
     out = OutputDirectory(directory)
     foreign = out.conflicts([SERIES], fixed=False)
     if foreign:
