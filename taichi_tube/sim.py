@@ -167,8 +167,10 @@ class Simulation:
         """Fluid sampled inside a wall's rest distance starts compressed and is thrown off the
         wall in the first step (issue 11: a tank sampled 1.1 r from its walls reached 940 m/s or
         overflowed its neighbour lists): without settling steps of its own such a scene settles
-        until it is at rest (AUTO_RELAX_STEPS rounds), and says so."""
-        if self.scene.simulation.relax_steps > 0:
+        until it is at rest (AUTO_RELAX_STEPS rounds), and says so; unless simulation.auto_settle is
+        false (an imported SPlisHSPlasH scene: a dam whose bottom layer starts 33 % compressed against
+        its volume-map floor collapsed during the 500 settling steps, before t = 0)."""
+        if self.scene.simulation.relax_steps > 0 or not self.scene.simulation.auto_settle:
             return
         self.integrator.check()
         compression, _ = self.integrator.density_errors()

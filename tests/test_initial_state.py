@@ -114,3 +114,24 @@ def test_fluid_sampled_inside_a_walls_rest_distance_settles_instead_of_blowing_u
     for _ in range(20):
         sim.step()
     assert sim.health.max_speed < np.sqrt(2 * 9.81 * 0.3)
+
+
+def test_auto_settle_false_starts_as_sampled(tmp_path):
+    """simulation.auto_settle false (an imported SPlisHSPlasH scene): no settling whatever the compression, so the
+    compression is not even measured (no Simulation built: the check is called on a stand-in whose integrator
+    fails if used); true with relax_steps 0 does measure it."""
+    from types import SimpleNamespace
+
+    class Measured(Exception):
+        pass
+
+    def measure():
+        raise Measured
+
+    def stand_in(auto_settle):
+        simulation = SimpleNamespace(relax_steps=0, auto_settle=auto_settle)
+        return SimpleNamespace(scene=SimpleNamespace(simulation=simulation), integrator=SimpleNamespace(check=measure))
+    Simulation._settle_if_compressed(stand_in(False))
+    with pytest.raises(Measured):
+        Simulation._settle_if_compressed(stand_in(True))
+    assert _scene(tmp_path, COLUMN).simulation.auto_settle is True          # the default

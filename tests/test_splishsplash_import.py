@@ -78,6 +78,7 @@ def test_configuration_with_its_meaning_here(imported):
     assert sim["solver"] == {"max_iterations": 50, "max_error": 0.02, "max_iterations_v": 100, "max_error_v": 0.1,
                              "divergence_solver": False}
     assert sim["viscosity"] == {"method": "xsph", "coefficient": 0.05}
+    assert sim["auto_settle"] is False          # SPlisHSPlasH starts the fluid as sampled
     # tube maps at the bodies' tubeMapOrder, SPlisHSPlasH's wall placement
     assert result.scene["boundary"] == {"method": "tube_maps", "wall_offset": 0.0, "order": 1}
 

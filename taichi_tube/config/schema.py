@@ -93,6 +93,9 @@ class SimulationConfig(ConfigModel):
     # Damped settling steps before t = 0, velocities zeroed after each (Simulation.relax): the
     # initial lattice creeps into hydrostatic balance against the walls. 0: start as configured.
     relax_steps: int = Field(0, ge=0)
+    # With relax_steps 0, a fluid that starts compressed settles before t = 0 (Simulation._settle_if_compressed);
+    # False: never, the fluid starts as sampled (SPlisHSPlasH's way; `taichi-tube import` writes it).
+    auto_settle: bool = True
 
 
 class FluidBlockConfig(_Corners):

@@ -16,6 +16,8 @@ DFSPH maxError 0.01 %, maxErrorV 0.1 %, 100 iterations each, boundary method 2, 
 - RigidBodies: OBJ meshes placed the same way (a mesh whose vertices are its bounding box's 8 corners, such as
   UnitBox.obj, becomes an analytic box), mapInvert as container, isDynamic with density, velocity, restitution and
   friction.
+The fluid starts as sampled, as there (simulation.auto_settle false: no settling of a fluid that starts
+compressed, e.g. a FluidBlock 2r off a volume-map floor, 33 % there).
 Every other key, and every value that cannot be carried (another simulation method, a second fluid, a viscosity
 model other than XSPH), is one line of :attr:`Imported.not_carried`, written as comments atop the YAML.
 """
@@ -223,7 +225,8 @@ def _simulation(conf: _Keys, lines) -> dict:
                      f"(give --end-time or --steps)")
     return {"particle_radius": float(conf.take("particleRadius", 0.025)),
             "end_time": float(end) if end and end > 0 else DEFAULT_END_TIME, "time_step": time_step,
-            "gravity": _vec(conf.take("gravitation", [0, -9.81, 0])), "solver": solver}
+            "gravity": _vec(conf.take("gravitation", [0, -9.81, 0])), "solver": solver,
+            "auto_settle": False}
 
 
 def _boundary(conf: _Keys, orders, lines) -> dict:
