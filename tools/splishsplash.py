@@ -200,10 +200,11 @@ def dam_break_scene(*, particle_radius, tank_min, tank_max, block_min, block_max
 
 # ----------------------------------------------------------------------------- running
 
-def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 3600.0,
+def run_scene(scene: dict, steps: int | None, *, threads: int = 2, timeout: float = 3600.0,
               positions: bool = False, cache_dir=None, boundary_density: bool = False,
-              trajectory_every: int = 0) -> dict:
-    """Run `scene` for exactly `steps` fixed time steps in a child process; return its numbers.
+              end_time: float | None = None, sample_every: float | None = None, trajectory_every: int = 0) -> dict:
+    """Run `scene` for exactly `steps` time steps (or, with steps None, until its clock reaches `end_time`)
+    in a child process; return its numbers.
 
     Keys: n_fluid_particles, n_boundary_particles (Akinci only), particle_mass, particle_volume,
     density0, support_radius, time_step, sim_time; loop_s (wall time of the stepping loop only) and
@@ -227,10 +228,19 @@ def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 360
     trajectory_every=k > 0 adds trajectory, the fluid positions after every k-th step, a float32
     (steps // k, n, 3) array, and trajectory_steps, those steps (1-based); the copies are left out of
     loop_s (which is then the sum of the steps' own times).
+    sample_every [s] adds "series": {"t" (k,), "x" (k, n, 3) float32: the fluid positions at t = 0 and after
+    the first step at or past each multiple of sample_every, "bodies" (k, n_bodies, 3): each boundary model's
+    rigid body position (its centre of mass for a dynamic one), "step_dt", "step_ms" (each timeStepNoGUI's
+    wall time), "iterations", "iterations_v" (per step, from its "DFSPH - iterations(V)" counters)}.
     """
     _require()
-    if not isinstance(steps, int) or steps < 1:
-        raise ValueError(f"steps must be a positive int, got {steps!r}")
+    if steps is None:
+        if end_time is None or not end_time > 0:
+            raise ValueError(f"give steps (a positive int) or end_time > 0, got steps None, end_time {end_time!r}")
+    elif not isinstance(steps, int) or steps < 1 or end_time is not None:
+        raise ValueError(f"steps must be a positive int (and end_time None), got {steps!r}, {end_time!r}")
+    if sample_every is not None and not sample_every > 0:
+        raise ValueError(f"sample_every must be > 0 seconds, got {sample_every!r}")
     if not isinstance(threads, int) or threads < 1:
         raise ValueError(f"threads must be a positive int (OMP_NUM_THREADS), got {threads!r}")
     if not isinstance(trajectory_every, int) or trajectory_every < 0:
@@ -240,7 +250,10 @@ def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 360
     with tempfile.TemporaryDirectory(prefix="splishsplash_") as tmp:
         folder = pathlib.Path(tmp)
         (folder / "scene.json").write_text(json.dumps(scene, indent=1))
-        cmd = [sys.executable, str(pathlib.Path(__file__).resolve()), "_worker", str(folder), str(steps)]
+        cmd = [sys.executable, str(pathlib.Path(__file__).resolve()), "_worker", str(folder),
+               str(steps) if steps is not None else f"t{end_time!r}"]
+        if sample_every is not None:
+            cmd.append(f"--sample-every={sample_every!r}")
         if positions:
             cmd.append("--positions")
         if boundary_density:
@@ -265,6 +278,9 @@ def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 360
             result["x"] = np.load(folder / "x.npy")
         if trajectory_every:
             result["trajectory"] = np.load(folder / "trajectory.npy")
+        if sample_every is not None:
+            with np.load(folder / "series.npz") as series:
+                result["series"] = dict(series)
         if boundary_density:
             for key in ("rho_b", "boundary_volume", "boundary_xj"):
                 if (folder / f"{key}.npy").is_file():
@@ -272,9 +288,11 @@ def run_scene(scene: dict, steps: int, *, threads: int = 2, timeout: float = 360
     return result
 
 
-def _worker(folder: pathlib.Path, steps: int, want_positions: bool, use_cache: bool, want_rho_b: bool = False,
-            trajectory_every: int = 0):
-    """Child process: init, deferred init (maps), then exactly `steps` timeStepNoGUI() calls."""
+def _worker(folder: pathlib.Path, steps: int | None, want_positions: bool, use_cache: bool, want_rho_b: bool = False,
+            end_time: float | None = None, sample_every: float | None = None, trajectory_every: int = 0):
+    """Child process: init, deferred init (maps), then exactly `steps` timeStepNoGUI() calls (or until the clock
+    reaches `end_time`), sampling the fluid and the bodies every `sample_every` seconds and the fluid after every
+    `trajectory_every`-th step (run_scene)."""
     import pysplishsplash as sph
 
     T, C = sph.Utilities.Timing, sph.Utilities.Counting
@@ -308,17 +326,41 @@ def _worker(folder: pathlib.Path, steps: int, want_positions: bool, use_cache: b
     if want_positions:
         np.save(folder / "x0.npy", fluid_positions(fm))
     before = timers()
-    step_s, trajectory = [], []
-    loop_start = time.perf_counter()
-    for k in range(1, steps + 1):
+    bodies = [sim.getBoundaryModel(k).getRigidBodyObject() for k in range(sim.numberOfBoundaryModels())]
+    samples = {"t": [], "x": [], "bodies": []}
+
+    def sample():
+        samples["t"].append(float(tm.getTime()))
+        samples["x"].append(np.array(fm.getFieldBuffer("position")[: fm.numActiveParticles()], dtype=np.float32))
+        samples["bodies"].append(np.array([b.getPosition() for b in bodies], dtype=float).reshape(-1, 3))
+
+    def count(name):
+        c = C.m_averageCounts.get(name)
+        return 0.0 if c is None else float(c.sum)
+
+    step_s, step_dt, iterations, trajectory = [], [], [], []
+    if sample_every is not None:
+        sample()
+    loop_s = 0.0
+    while (len(step_s) < steps) if steps is not None else (tm.getTime() < end_time - 1e-12):
+        counts, clock = (count("DFSPH - iterations"), count("DFSPH - iterationsV")), tm.getTime()
         t = time.perf_counter()
         base.timeStepNoGUI()
         step_s.append(time.perf_counter() - t)
-        if trajectory_every and k % trajectory_every == 0:
+        loop_s += step_s[-1]
+        step_dt.append(float(tm.getTime() - clock))
+        iterations.append((count("DFSPH - iterations") - counts[0], count("DFSPH - iterationsV") - counts[1]))
+        if sample_every is not None and tm.getTime() >= sample_every * len(samples["t"]) - 1e-12:
+            sample()
+        if trajectory_every and len(step_s) % trajectory_every == 0:
             trajectory.append(np.array(fm.getFieldBuffer("position"), dtype=np.float32)[:fm.numActiveParticles()])
-    loop_s = sum(step_s) if trajectory_every else time.perf_counter() - loop_start
+    steps = len(step_s)
     if trajectory_every:
         np.save(folder / "trajectory.npy", np.stack(trajectory) if trajectory else np.zeros((0, 0, 3), np.float32))
+    if sample_every is not None:
+        np.savez(folder / "series.npz", t=np.array(samples["t"]), x=np.stack(samples["x"]),
+                 bodies=np.stack(samples["bodies"]), step_dt=np.array(step_dt), step_ms=1e3 * np.array(step_s),
+                 iterations=np.array(iterations)[:, 0], iterations_v=np.array(iterations)[:, 1])
     if want_positions:
         np.save(folder / "x.npy", fluid_positions(fm))
     if want_rho_b:
@@ -361,7 +403,8 @@ def _worker(folder: pathlib.Path, steps: int, want_positions: bool, use_cache: b
         "density0": float(fm.getDensity0()), "particle_radius": float(sim.getParticleRadius()),
         "support_radius": float(sim.getSupportRadius()), "time_step": float(tm.getTimeStepSize()),
         "steps": steps, "sim_time": float(tm.getTime()),
-        "trajectory_steps": list(range(trajectory_every, steps + 1, trajectory_every)) if trajectory_every else [], "threads": int(os.environ.get("OMP_NUM_THREADS", "0")),
+        "trajectory_steps": list(range(trajectory_every, steps + 1, trajectory_every)) if trajectory_every else [],
+        "threads": int(os.environ.get("OMP_NUM_THREADS", "0")),
         "loop_s": loop_s, "ms_per_step": 1e3 * loop_s / steps,
         "step_ms_min": 1e3 * min(step_s), "step_ms_median": 1e3 * float(np.median(step_s)),
         "init_s": {"setup": t1 - t0, "boundary": t2 - t1, "total": t2 - t0},
@@ -407,9 +450,12 @@ def main(argv=None):
     if argv is None:
         argv = sys.argv[1:]
     if argv and argv[0] == "_worker":
-        every = [int(a.split("=", 1)[1]) for a in argv[3:] if a.startswith("--trajectory-every=")]
-        _worker(pathlib.Path(argv[1]), int(argv[2]), "--positions" in argv[3:], "--cache" in argv[3:],
-                "--boundary-density" in argv[3:], every[0] if every else 0)
+        flags = dict(a[2:].split("=", 1) for a in argv[3:] if "=" in a)
+        timed = argv[2].startswith("t")
+        _worker(pathlib.Path(argv[1]), None if timed else int(argv[2]), "--positions" in argv[3:],
+                "--cache" in argv[3:], "--boundary-density" in argv[3:], float(argv[2][1:]) if timed else None,
+                float(flags["sample-every"]) if "sample-every" in flags else None,
+                int(flags.get("trajectory-every", 0)))
         return
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)
