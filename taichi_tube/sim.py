@@ -56,6 +56,21 @@ AUTO_RELAX_MAX_STEPS = 500
 AUTO_SETTLED_SPEED = 0.1
 
 
+def _moving_corners(scene, motions) -> list:
+    """(PrescribedMotion, the corners of its solid's box in the body frame) per moving solid: its surface velocity
+    at a corner p = R x + c is c_dot + omega x (R x) (as stress/scenes.py solid_speed samples it)."""
+    if motions is None:
+        return []
+    lo, hi = (np.asarray(v, dtype=np.float64) for v in scene.domain_bounds())
+    out = []
+    for solid, motion in zip(scene.solids, motions.motions):
+        if motion.moving:
+            b_lo, b_hi = solid.bounds(lo, hi)
+            corners = np.array([[(b_lo, b_hi)[(k >> a) & 1][a] for a in range(3)] for k in range(8)])
+            out.append((motion, corners))
+    return out
+
+
 def restart_key(scene) -> str:
     """What a scene's built solver objects depend on beyond its fluid and time stepping: scenes with
     equal keys can share one Simulation (:meth:`Simulation.restart`)."""
@@ -86,7 +101,7 @@ class Simulation:
         self.scene = scene
         self.parts = scene_builder.build(scene)
         self.particles = self.parts.particles
-        self.integrator = Integrator(self.particles, scene.simulation.gravity)
+        self.integrator = Integrator(self.particles, scene.simulation.gravity, self.parts.boundary)
         self.time = 0.0
         self.steps = 0
         ts = scene.simulation.time_step
@@ -99,12 +114,13 @@ class Simulation:
         self.history = StepHistory()   # per step (history.py); a resumed run's starts at the resume
         self.health = RunHealth(scene, self.parts.motions)
         self._sort_every = scene.simulation.sort_every
+        self._moving_corners = _moving_corners(scene, self.parts.motions)
         if relax:
             self.relax(scene.simulation.relax_steps, relax_progress)
             self._initial_fields()
             self._settle_if_compressed()
         if ts.adaptive:        # the first step obeys CFL too (a block thrown at 1000 m/s)
-            self.dt = min(ts.initial, self._next_dt(self.integrator.check()[0] or 0.0))
+            self.dt = self._first_dt()
 
     # ------------------------------------------------------------------ one step
     def _phase(self, name, fn, *args):
@@ -258,7 +274,7 @@ class Simulation:
         self._initial_fields()
         self._settle_if_compressed()
         if ts.adaptive:
-            self.dt = min(ts.initial, self._next_dt(self.integrator.check()[0] or 0.0))
+            self.dt = self._first_dt()
 
     def step(self) -> float:
         """Advance by one time step; returns the step size used."""
@@ -267,7 +283,7 @@ class Simulation:
         speed = self._one_step(dt)
         self.max_speed = speed
         self.last_dt = dt
-        self.dt = self._next_dt(speed)
+        self.dt = self._next_dt(speed, self.integrator.wall_speed())
         solver = self.parts.solver
         self.history.append(self.time, dt, solver.last_iterations, solver.last_iterations_v, speed,
                             100.0 * solver.density_error(), 1e3 * (time.perf_counter() - start))
@@ -324,9 +340,18 @@ class Simulation:
                                   f"check the scene for overlapping solids")
         return speed
 
+    def _prescribed_speed(self, t) -> float:
+        """The fastest corner of the prescribed-motion solids' boxes at time t (0 without moving solids)."""
+        fastest = 0.0
+        for motion, corners in self._moving_corners:
+            (R, c), (v, w) = motion.pose(t), motion.velocity(t)
+            fastest = max(fastest, float(np.linalg.norm(v + np.cross(w, corners @ R.T), axis=1).max()))
+        return fastest
+
     def _solid_speed(self, bodies_held):
-        """The fastest surface of the dynamic, deforming and soft solids (0 without them)."""
-        parts, speeds = self.parts, [0.0]
+        """The fastest surface of the solids: prescribed motions at the next step's time (its corners), dynamic,
+        deforming and soft solids (0 without moving solids)."""
+        parts, speeds = self.parts, [0.0 if bodies_held else self._prescribed_speed(self.time + self.dt)]
         if parts.rigid is not None:
             speeds.append(parts.rigid.max_surface_speed())
         if parts.deforming is not None and not bodies_held:
@@ -335,13 +360,27 @@ class Simulation:
             speeds.append(parts.soft.max_surface_speed())
         return max(speeds)
 
-    def _next_dt(self, speed):
+    def _first_dt(self):
+        """The first step's size: time_step.initial, or less by CFL. A solid moving at t = 0 (a paddle's
+        start) is counted at its full speed against the walls too: held at rest while settling, it does not
+        show in the contacts' wall velocities yet."""
+        moving = self._prescribed_speed(0.0)
+        speed = max(self.integrator.check()[0] or 0.0, moving)
+        return min(self.scene.simulation.time_step.initial,
+                   self._next_dt(speed, max(self.integrator.wall_speed(), moving)))
+
+    def _next_dt(self, speed, wall_speed):
+        """CFL: dt <= cfl 2r / the fastest particle or solid surface, and <= cfl_wall 2r / ``wall_speed``, the
+        fastest speed along a wall's normal of a particle within its reach, or of a solid surface (the pressure
+        solve's linear prediction of rho_B holds over short moves only: config/schema.py TimeStepConfig)."""
         ts = self.scene.simulation.time_step
         if not ts.adaptive:
             return ts.initial
-        if speed <= 0.0:
-            return ts.max
-        return min(ts.max, max(ts.min, ts.cfl * self.scene.particle_diameter / speed))
+        dt = ts.max
+        for cfl, v in ((ts.cfl, speed), (ts.cfl_wall, wall_speed)):
+            if v > 0.0:
+                dt = min(dt, max(ts.min, cfl * self.scene.particle_diameter / v))
+        return dt
 
     def solid_forces(self):
         """(force, torque about each solid's origin) arrays of shape (num_solids, 3) the fluid

@@ -76,23 +76,6 @@ def test_push_out_moves_particles_inside_a_solid_to_the_fluid_side(moving_sphere
     assert moved["v"][0] == pytest.approx([0.5, 0.0, 0.0], abs=1e-12)
 
 
-def test_push_out_leaves_the_models_own_wall_layer_alone(moving_sphere):
-    """Push-out acts only deeper than inside_depth (Tube Maps: its ramp's shift into the solid)."""
-    particles, solids, motions, boundary = moving_sphere
-    motions.advance(solids, 0.0)
-    layer = 0.5 * R
-    x = np.array([[0.2 - 0.5 * layer, 0.0, 0.0], [0.0, 0.2 - 1.5 * layer, 0.0]])
-    particles.from_numpy(x)
-    boundary.inside_depth = layer
-    try:
-        assert boundary.push_out() == 1
-    finally:
-        boundary.inside_depth = 0.0
-    moved = particles.to_numpy(["x"])["x"]
-    assert moved[0] == pytest.approx(x[0], abs=1e-12)                # in the layer: left to the boundary
-    assert np.linalg.norm(moved[1]) == pytest.approx(0.2 + 0.1 * R, rel=1e-9)
-
-
 def test_leak_counts_count_particles_once_and_moves_per_solid(moving_sphere):
     particles, solids, motions, boundary = moving_sphere
     motions.advance(solids, 0.0)

@@ -255,6 +255,8 @@ def test_override_value_errors_name_the_override(tmp_path):
                              "must be > 0.0 (got -1) (set by override 'simulation.end_time=-1')")]
     err = config_error(write(tmp_path, DAM_BREAK), ["simulation.end_tme=1"])
     assert err.problems[0][0] == "simulation.end_tme" and "did you mean 'end_time'" in err.problems[0][1]
+    err = config_error(write(tmp_path, DAM_BREAK), ["simulation.time_step.cfl_wall=0"])
+    assert err.problems[0][0] == "simulation.time_step.cfl_wall" and "must be > 0" in err.problems[0][1]
 
 
 # ----------------------------------------------------------------------------- bad input

@@ -30,23 +30,8 @@ SHARED_BUILD = ("dam_break_dt5_cfl0.4", "dam_break_dt5_cfl0.9", "dam_break_dt10_
 NAMES = list(scenes.BY_NAME) if os.environ.get("TAICHI_TUBE_STRESS") == "all" else list(SHARED_BUILD)
 ENERGY_SLACK = 0.01
 MAX_COMPRESSION = 0.05
-_IN_WALL_LAYER = ("impacts press a few particles (3 of 175 in a dam break at CI size) up to 0.2 r past a solid's "
-                  "surface, into the layer where the boundary's ramp sits inside the solid (boundary.wall_offset "
-                  "0.8: 0.64 r); the push-out acts only beyond it (boundary/base.py inside_depth): a boundary-model "
-                  "fix, not this branch's")
-_COMPRESSION = ("under impact the pressure solve meets its mean tolerance (0.05 %) while single particles stay "
-                "compressed by 7-15 % (at full size 11-19 %): bounding the per-particle error (or the step size by it) "
-                "is issue 11 class 1's work (runaway / density-error detection), not this branch's")
-_IMPACT_ENERGY = ("the block's impact at 8 m/s raises the energy by 4.6 % of M U^2 / 2 within a few steps at CI size "
-                  "(0.8 % at full size) with no moving solid: the solve does work at impact; a solver fix, not this "
-                  "branch's")
-_VIOLENT = ("dam_break_dt5_cfl0.4", "dam_break_dt5_cfl0.9", "dam_break_dt10_cfl0.4", "dam_break_dt10_cfl0.9", "paddle",
-            "pillar_orbit", "thin_plate", "mesh_paddle", "throw_sphere", "mesh_throw_sphere", "dam_cylinder",
-            "mesh_dam_cylinder")
 # measured with TAICHI_TUBE_STRESS=all (tools/stress.py --size ci --steps 60 prints the same runs)
-KNOWN = {"in_walls": dict.fromkeys(_VIOLENT, _IN_WALL_LAYER),
-         "compression": dict.fromkeys(_VIOLENT, _COMPRESSION),
-         "energy": dict.fromkeys(("throw_sphere", "mesh_throw_sphere"), _IMPACT_ENERGY)}
+KNOWN = {"in_walls": {}, "compression": {}, "energy": {}}
 
 
 def _check(ok, known, name, message):

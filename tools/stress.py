@@ -11,8 +11,8 @@ solid surface) and their ratio (runaway: beyond RUNAWAY_RATIO), max and mean per
 compression max(rho / rho0 - 1, 0) (the mean over particles, averaged over steps), the most particles
 at one step in an obstacle's material (SolidSet.query phi < 0), beyond a thin dividing wall, and outside
 a container, how deep the deepest of them got (in particle radii), the mean and max |v| at the end, and
-the largest rise of the energy (kinetic + potential) over its initial value in units of M U^2 / 2;
-then the energy change at four instants of each run. --csv writes each scene's energy series
+the largest rise of the energy (kinetic + potential) over its initial value in units of M U^2 / 2,
+the density solver's iterations per step (mean, most); then the energy change at four instants of each run. --csv writes each scene's energy series
 (t, E [J]); --save writes the results as JSON, and --table prints one table from saved files (a suite
 split over several invocations). Scenes sharing solids and particle radius share one build (Simulation.restart); --only
 runs a subset (the names are printed by --list). tests/test_stress.py runs the same scenes at the

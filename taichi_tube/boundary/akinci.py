@@ -64,7 +64,6 @@ class AkinciBoundary(BoundaryMethod):
                  stretch_ratio=DEFAULT_STRETCH, factor=5.0, wall_offset=0.0):
         super().__init__(particles, solids, support_radius)
         self.delta = self.h * float(wall_offset) / float(factor)   # the samples' depth below the surface
-        self.inside_depth = self.delta
         if not sample_spacing > 0:
             raise ValueError(f"boundary.sample_spacing: must be > 0 (got {sample_spacing!r})")
         if not stretch_ratio > 1:

@@ -36,10 +36,6 @@ class BoundaryMethod:
     """Per-particle boundary state, contacts, push-out: what all methods share."""
 
     name = "abstract"
-    #: How far past a solid's surface the method's own boundary begins [m] (Tube Maps: its gamma ramp
-    #: shifted into the solid by boundary.wall_offset, boundary/tube.py). A particle in that layer is
-    #: still on the fluid side of the model's wall, which pushes it back; push-out acts beyond it.
-    inside_depth = 0.0
     #: Whether the method reads the meshes' H and K (SolidSet.query): only then does a mesh refresh
     #: fit the curvature (scene.py sets MeshSet.fit_curvature from it; the normals are refreshed always).
     uses_curvature = False
@@ -129,22 +125,26 @@ class BoundaryMethod:
 
     # ------------------------------------------------------------------ safety net
     def push_out(self) -> int:
-        """Move particles found deeper than :attr:`inside_depth` inside a solid back to depth
-        PUSH_OUT_DEPTH * r on the fluid side and remove their velocity into the wall; returns how many moves this call made (a particle
-        inside two solids is moved twice). The moves per solid and the particles ever moved are
-        kept until :meth:`reset_leak_counts` (:meth:`leak_counts`)."""
+        """Move particles found inside a solid (phi < 0, SolidSet.query) back to depth PUSH_OUT_DEPTH * r
+        on the fluid side and remove their velocity into the wall (relative to the wall's), so the move
+        adds no energy; returns how many moves this call made (a particle inside two solids is moved
+        twice). The moves per solid and the particles ever moved are kept until
+        :meth:`reset_leak_counts` (:meth:`leak_counts`). Every method's wall acts on the particle there
+        too (Tube Maps, density and volume maps, Akinci samples shifted wall_offset h / factor into the
+        solid), but a particle the pressure solve let past the surface is out of the fluid's volume
+        whatever the model says (issue 11 counts it from the geometry), so the net acts at the surface."""
         if self.solids.num_solids == 0:
             return 0
         self.pushed_out[None] = 0
-        self._push_out(PUSH_OUT_DEPTH * self.p.particle_radius, self.inside_depth)
+        self._push_out(PUSH_OUT_DEPTH * self.p.particle_radius)
         return int(self.pushed_out[None])
 
     @ti.kernel
-    def _push_out(self, depth: float, inside_depth: float):
+    def _push_out(self, depth: float):
         for i in range(self.p.n[None]):
             for o in range(self.solids.num_solids):
                 s = self.solids.query(o, self.p.x[i])
-                if s.phi < -inside_depth and s.normal.norm_sqr() > 0.0:   # a mesh: no normal beyond its band
+                if s.phi < 0.0 and s.normal.norm_sqr() > 0.0:   # a mesh: no normal beyond its band
                     self.p.x[i] += (depth - s.phi) * s.normal
                     into_wall = (self.p.v[i] - s.velocity).dot(s.normal)
                     if into_wall < 0.0:

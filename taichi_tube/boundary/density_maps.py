@@ -57,7 +57,6 @@ class DensityMapsBoundary(BodyMapBoundary):
         h, factor = self.h, float(factor)
         self.quadrature = DensityMapQuadrature(quadrature_nodes, factor)
         delta = h * float(wall_offset) / factor
-        self.inside_depth = delta
         self._init_maps(spacing, delta, reach=h * (1.0 + 1.0 / factor) - delta, interpolation=interpolation,
                         boxes=boxes)
         self.node_rho = self.node_value                       # the map's values are rho_B

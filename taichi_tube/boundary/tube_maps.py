@@ -53,7 +53,6 @@ class TubeMapsBoundary(BoundaryMethod):
         # junction terms vanish beyond h (1 + 1/factor) - delta: the kernel ball then misses the
         # wall's gamma ramp, which reaches h / factor - delta into the fluid.
         self.delta = self.h * float(wall_offset) / float(factor)
-        self.inside_depth = self.delta       # push-out beyond the shifted ramp's start (BoundaryMethod)
         self.reach = self.h * (1.0 + 1.0 / float(factor)) - self.delta
         # a single piece never meets another: no junction tables, no junction kernel compiled; with
         # fewer than three pieces no corner term. The junction terms run as a kernel of their own,

@@ -92,7 +92,6 @@ class VolumeMapsBoundary(BodyMapBoundary):
         self.nodes.from_numpy(nodes.astype(runtime.np_real()))
         self.weights.from_numpy(weights.astype(runtime.np_real()))
         delta = h * float(wall_offset) / float(factor)
-        self.inside_depth = delta
         self._init_maps(spacing, delta, reach=2.0 * h - delta)   # V_B = 0 where Phi + delta >= 2h
         self.node_volume = self.node_value                       # the map's values are V_B [m^3]
 

@@ -3,6 +3,8 @@ solver's own counters, such as the push-out's): one kernel, a few numbers back p
 
   speed         the fluid's max |v|                  non-finite  particles with a NaN/inf in x or v
   compression   max and sum over particles of max(rho / rho0 - 1, 0)
+                rho: what the last step computed from the positions it started from (neighbour sums
+                and rho_B), the actual density of the state the step before left, not the solver's prediction
   energy        kinetic sum m |v|^2 / 2 and potential sum -m g . x [J]
   inside[o]     particles with SolidSet.query(o, x).phi < 0: in solid o's material (for a container:
                 outside it); deepest[o] the least phi over the particles (below 0: how far in)

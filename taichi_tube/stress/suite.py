@@ -38,6 +38,8 @@ class StressResult:
     deepest_out_of_tank: float = np.inf  # the same for containers (below 0: outside) [m]
     end_mean_speed: float = 0.0
     end_max_speed: float = 0.0
+    pressure_iterations: float = 0.0     # density-solver iterations per step, mean over the run
+    max_pressure_iterations: int = 0     # and the most in one step
     energy: list = field(default_factory=list)    # (t, kinetic + potential) after each step, (0, E0) first
 
     @property
@@ -90,11 +92,13 @@ def run_scene(sim, probe, entry, scene, steps=None, end_time=None) -> StressResu
         while (sim.steps < steps) if steps is not None else (sim.time < end - 1e-12):
             sim.step()
             compression_sum += record()["sum_compression"] / n
+            result.max_pressure_iterations = max(result.max_pressure_iterations, sim.parts.solver.last_iterations)
     except (SimulationError, ContactOverflowError) as err:
         result.status = f"failed: {err}"
         result.non_finite |= "non-finite" in str(err)
     result.steps, result.time = sim.steps, sim.time
     result.mean_compression = compression_sum / max(sim.steps, 1)
+    result.pressure_iterations = sim.counters["pressure_iterations"] / max(sim.steps, 1)
     speed = np.linalg.norm(sim.particles.to_numpy("v")["v"], axis=1)
     result.end_mean_speed, result.end_max_speed = float(np.nanmean(speed)), float(np.nanmax(speed))
     return result
@@ -128,7 +132,8 @@ COLUMNS = (("scene", "{r.name}"), ("N", "{r.particles}"), ("steps", "{r.steps}")
            ("/U", "{ratio:.2f}"), ("run-", "{runaway}"), ("cmp max%", "{cmp_max:.2f}"),
            ("cmp mean%", "{cmp_mean:.3f}"), ("in solid", "{r.inside_solids}"), ("thru wall", "{r.through_wall}"),
            ("out tank", "{r.outside_tank}"), ("deepest r", "{deep}"), ("end mean|v|", "{r.end_mean_speed:.4f}"),
-           ("end max|v|", "{r.end_max_speed:.3f}"), ("dE max", "{r.energy_gain:+.3f}"))
+           ("end max|v|", "{r.end_max_speed:.3f}"), ("dE max", "{r.energy_gain:+.3f}"),
+           ("iter", "{r.pressure_iterations:.1f}"), ("iter max", "{r.max_pressure_iterations}"))
 
 
 def _depth(phi, radius) -> str:
