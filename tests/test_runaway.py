@@ -43,20 +43,25 @@ def test_block_thrown_at_1000_m_s_starts_with_a_cfl_step_does_not_run_away_and_r
     3,200 m/s); it must obey CFL, dt <= cfl 2r / 1000 m/s. Then the block splashes on the floor
     without gaining more than its own speed (bound: 2x the impact speed). The run's summary (the
     manifest's, test_step_clamped... reads it there) holds the fastest speed of every step, read off
-    the particles here, and density errors 0 <= mean <= max."""
+    the particles here, and density errors 0 <= mean <= max. No particle is below the floor (or out of
+    the tank) after any step: the push-out acts at the surface (before, up to 14 of the 64 sat up to
+    0.11 r inside the floor, in the layer where the model's wall ramp lies)."""
     scene = _scene(tmp_path, THROWN)
     sim = Simulation(scene)
     ts = scene.simulation.time_step
     assert sim.dt <= ts.cfl * scene.particle_diameter / 1000.0 * (1 + 1e-9)
-    fastest = 0.0
+    lo, hi = np.array([0.0, 0.0, 0.0]), np.array([0.4, 0.6, 0.4])      # the tank's inside
+    fastest, outside = 0.0, 0
     for _ in range(100):
         sim.step()
-        fastest = max(fastest, float(np.linalg.norm(sim.particles.to_numpy(["v"])["v"], axis=1).max()))
+        state = sim.particles.to_numpy(["x", "v"])
+        fastest = max(fastest, float(np.linalg.norm(state["v"], axis=1).max()))
+        outside = max(outside, int(np.any((state["x"] < lo) | (state["x"] > hi), axis=1).sum()))
     summary = sim.summary()
     assert fastest >= 1000.0
     assert summary["max_speed"] == pytest.approx(fastest, rel=1e-9)
     assert summary["max_speed"] < 2 * 1000.0
-    assert summary["pushed_out_particles"] == 0
+    assert outside == 0
     assert 0.0 <= summary["mean_density_error"] <= summary["max_density_error"]
     assert summary["steps_clamped_to_time_step_min"] == 0
 
