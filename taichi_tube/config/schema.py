@@ -38,8 +38,8 @@ class TimeStepConfig(ConfigModel):
     # dt <= cfl_wall * particle_diameter / the fastest speed along a wall's normal (a particle within reach of
     # it, either way): the pressure solve predicts rho_B linearly (sph/dfsph.py), and the wall's density ramp
     # is curved: a particle moving s along its normal ends up 0.2 (s / r)^2 more compressed than predicted
-    # (Tube Maps, wall_offset 0.8). 0.13 keeps the stress scenes' impacts <= 5 % (docs/conventions.md)
-    cfl_wall: float = Field(0.13, gt=0, le=1)
+    # (Tube Maps, wall_offset 0.8). 0.12 keeps the stress scenes' impacts <= 5 % (docs/conventions.md)
+    cfl_wall: float = Field(0.12, gt=0, le=1)
     adaptive: bool = True
 
     @model_validator(mode="after")
