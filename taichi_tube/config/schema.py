@@ -35,8 +35,8 @@ class TimeStepConfig(ConfigModel):
     min: float = Field(1e-5, gt=0)
     max: float = Field(5e-3, gt=0)
     cfl: float = Field(0.4, gt=0, le=1)        # dt <= cfl * particle_diameter / max speed
-    # dt <= cfl_wall * particle_diameter / the fastest speed along a wall's normal (a particle within reach of
-    # it, either way): the pressure solve predicts rho_B linearly (sph/dfsph.py), and the wall's density ramp
+    # dt <= cfl_wall * particle_diameter / the fastest motion along a wall's normal, relative to it (a particle within
+    # reach of it, either way): the pressure solve predicts rho_B linearly (sph/dfsph.py), and the wall's density ramp
     # is curved: a particle moving s along its normal ends up 0.2 (s / r)^2 more compressed than predicted
     # (Tube Maps, wall_offset 0.8). 0.12 keeps the stress scenes' impacts <= 5 % (docs/conventions.md)
     cfl_wall: float = Field(0.12, gt=0, le=1)
