@@ -73,7 +73,8 @@ def test_configuration_with_its_meaning_here(imported):
     sim = result.scene["simulation"]
     assert sim["particle_radius"] == 0.05 and sim["end_time"] == 0.5 and sim["gravity"] == [0, -9.81, 0]
     # SPlisHSPlasH's step is cflFactor 0.4 (2r) / v, ours cfl (2r) / v; min: its default 1e-4 s
-    assert sim["time_step"] == {"initial": 0.002, "min": 1e-4, "max": 0.004, "cfl": 0.4, "adaptive": True}
+    assert sim["time_step"] == {"initial": 0.002, "min": 1e-4, "max": 0.004, "cfl": 0.4, "cfl_wall": 1.0,
+                                 "adaptive": True}
     # maxErrorV and maxIterationsV not given: SPlisHSPlasH's defaults 0.1 % and 100
     assert sim["solver"] == {"max_iterations": 50, "max_error": 0.02, "max_iterations_v": 100, "max_error_v": 0.1,
                              "divergence_solver": False}

@@ -4,7 +4,8 @@ What is carried over, with SPlisHSPlasH's defaults where the scene gives no valu
 Simulation.cpp, read back from pysplishsplash 2.19.0: dt 0.001 s, CFL factor 0.5, max step 0.005 s, min 1e-4 s,
 DFSPH maxError 0.01 %, maxErrorV 0.1 %, 100 iterations each, boundary method 2, density0 1000, XSPH 0):
 - Configuration: particleRadius, gravitation, timeStepSize, cflMethod (0: fixed steps), cflFactor (its step is
-  cflFactor 0.4 (2r) / v: our cfl = 0.4 cflFactor), cfl{Max,Min}TimeStepSize, stopAt, dataExportFPS, the DFSPH
+  cflFactor 0.4 (2r) / v: our cfl = 0.4 cflFactor; cfl_wall 1, as it has no wall limit), cfl{Max,Min}TimeStepSize,
+  stopAt, dataExportFPS, the DFSPH
   tolerances and divergence solver, boundaryHandlingMethod (0 akinci, 1 density_maps with its 26-point rule and
   cubic Lagrange cells, 2 volume_maps, 3 tube_maps at the bodies' tubeMapOrder) with its wall placement
   (boundary.wall_offset 0);
@@ -208,8 +209,10 @@ def _simulation(conf: _Keys, lines) -> dict:
     ts_min, ts_max = float(conf.take("cflMinTimeStepSize", 1e-4)), float(conf.take("cflMaxTimeStepSize", 0.005))
     dt = float(conf.take("timeStepSize", 0.001))
     adaptive = cfl_method != 0
+    # cfl_wall 1: SPlisHSPlasH's step has no separate limit on motion along wall normals (ours, 0.12 by default,
+    # keeps impacts under 5 % compression; an imported scene keeps SPlisHSPlasH's step sequence).
     time_step = {"initial": dt, "min": min(ts_min, dt), "max": max(ts_max, dt), "cfl": min(0.4 * factor, 1.0),
-                 "adaptive": adaptive}
+                 "cfl_wall": 1.0, "adaptive": adaptive}
     dfsph = _Keys("Configuration.DFSPH", conf.take("DFSPH", {}), lines)
     solver = {"max_iterations": int(dfsph.take("maxIterations", 100)), "max_error": float(dfsph.take("maxError", 0.01)),
               "max_iterations_v": int(dfsph.take("maxIterationsV", 100)),
