@@ -148,7 +148,7 @@ class BodyMapBoundary(BoundaryMethod):
     @ti.func
     def _phi(self, o, x_b):
         """Signed distance of solid o shrunk by delta (wall_offset, _shrunk_solid), body frame."""
-        phi = shapes.shape_phi(self.solids.kind[o], self.shrunk_params[o], x_b)
+        phi = shapes.shape_phi(self.solids.kind[o], self.shrunk_params[o], x_b, self.solids.kinds)
         if ti.static(self.solids.has_meshes):
             if self.solids.mesh_index[o] >= 0:
                 phi = self.solids.body_phi(o, x_b)

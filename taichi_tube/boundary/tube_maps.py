@@ -41,6 +41,8 @@ class TubeMapsBoundary(BoundaryMethod):
         pieces = pieces_of(solids)
         self.num_pieces = len(pieces)
         self.any_own_surface = OWN_SURFACE in pieces.kind    # else only analytic pieces are compiled in
+        # the analytic kinds among the pieces (a box tank's faces: planes): only theirs are compiled in
+        self.piece_kinds = tuple(sorted(set(pieces.kind) - {OWN_SURFACE}))
         count = max(self.num_pieces, 1)
         self.piece_solid = ti.field(ti.i32, count)
         self.piece_kind = ti.field(ti.i32, count)
@@ -78,7 +80,7 @@ class TubeMapsBoundary(BoundaryMethod):
     def _piece(self, e, x):
         """Piece e at world point x: a SurfacePoint."""
         o = self.piece_solid[e]
-        s = self.solids.query_shape(o, self.piece_kind[e], self.piece_params[e], x)
+        s = self.solids.query_shape(o, self.piece_kind[e], self.piece_params[e], x, self.piece_kinds)
         if ti.static(self.any_own_surface):
             if self.piece_kind[e] == OWN_SURFACE:
                 s = self.solids.query(o, x)

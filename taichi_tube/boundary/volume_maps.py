@@ -138,7 +138,7 @@ class VolumeMapsBoundary(BodyMapBoundary):
     def _shrunk_surface(self, o, x):
         """Solid o shrunk by delta seen from world point x: a SurfacePoint (phi, normal, velocity, feature)."""
         solids = self.solids
-        s = solids.query_shape(o, solids.kind[o], self.shrunk_params[o], x)
+        s = solids.query_shape(o, solids.kind[o], self.shrunk_params[o], x, solids.kinds)
         if ti.static(solids.has_meshes):
             if solids.mesh_index[o] >= 0:
                 s = solids.sampled(o, x)

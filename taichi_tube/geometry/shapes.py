@@ -36,6 +36,7 @@ KIND_CYLINDER = 2
 KIND_TORUS = 3
 KIND_CAPSULE = 4
 KIND_BOX = 5
+ALL_KINDS = (KIND_PLANE, KIND_SPHERE, KIND_CYLINDER, KIND_TORUS, KIND_CAPSULE, KIND_BOX)
 
 
 @dataclass
@@ -483,34 +484,25 @@ def _box_ti(params, x):
     return phi, rot @ nrm_local, c + rot @ closest_local, zero, zero, sharp
 
 
+# shape_query's dispatch: _QUERIES[kind] is the Taichi query of that kind
+_QUERIES = (_plane_ti, _sphere_ti, _cylinder_ti, _torus_ti, _capsule_ti, _box_ti)
+
+
 @ti.func
-def shape_query(kind, params, x):
-    """(phi, normal, closest, H, K, sharp) of shape ``kind`` with packed ``params`` at x."""
+def shape_query(kind, params, x, kinds: ti.template() = ALL_KINDS):
+    """(phi, normal, closest, H, K, sharp) of shape ``kind`` with packed ``params`` at x. ``kinds``: the kinds
+    ``kind`` can be (a scene's, SolidSet.kinds); only their code is compiled in (LLVM's compile time grows
+    faster than a kernel's size), and a kind not among them answers phi = 0."""
     phi = 0.0 * x[0]
     nrm = ti.Vector([0.0, 0.0, 0.0])
     closest = x
     h_curv = 0.0 * x[0]
     k_curv = 0.0 * x[0]
     sharp = 0
-    if kind == KIND_PLANE:
-        phi, nrm, closest, h_curv, k_curv, sharp = _plane_ti(params, x)
-    elif kind == KIND_SPHERE:
-        phi, nrm, closest, h_curv, k_curv, sharp = _sphere_ti(params, x)
-    elif kind == KIND_CYLINDER:
-        phi, nrm, closest, h_curv, k_curv, sharp = _cylinder_ti(params, x)
-    elif kind == KIND_TORUS:
-        phi, nrm, closest, h_curv, k_curv, sharp = _torus_ti(params, x)
-    elif kind == KIND_CAPSULE:
-        phi, nrm, closest, h_curv, k_curv, sharp = _capsule_ti(params, x)
-    elif kind == KIND_BOX:
-        phi, nrm, closest, h_curv, k_curv, sharp = _box_ti(params, x)
-    return _oriented(params, phi, nrm, closest, h_curv, k_curv, sharp)
-
-
-@ti.func
-def plane_query(params, x):
-    """shape_query of a KIND_PLANE shape alone (a box tank's face): none of the other shapes compiled in."""
-    phi, nrm, closest, h_curv, k_curv, sharp = _plane_ti(params, x)
+    for k in ti.static(range(len(_QUERIES))):
+        if ti.static(k in kinds):
+            if kind == k:
+                phi, nrm, closest, h_curv, k_curv, sharp = _QUERIES[k](params, x)
     return _oriented(params, phi, nrm, closest, h_curv, k_curv, sharp)
 
 
@@ -522,7 +514,7 @@ def _oriented(params, phi, nrm, closest, h_curv, k_curv, sharp):
 
 
 @ti.func
-def shape_phi(kind, params, x):
+def shape_phi(kind, params, x, kinds: ti.template() = ALL_KINDS):
     """Signed distance alone: the same code path as shape_query, so the two cannot disagree."""
-    phi, _, _, _, _, _ = shape_query(kind, params, x)
+    phi, _, _, _, _, _ = shape_query(kind, params, x, kinds)
     return phi

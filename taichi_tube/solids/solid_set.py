@@ -61,6 +61,8 @@ class SolidSet:
                 mesh_index.append(-1)
                 shape_of.append(config.build_shape(support_radius))
         self.shapes = shape_of                    # analytic shapes (None for meshes), body frame
+        # the analytic kinds present: queries compile only their code (shapes.shape_query)
+        self.kinds = tuple(sorted({s.kind for s in shape_of if s is not None}))
         self.mesh_of = mesh_index                 # mesh of solid o in self.meshes, -1: analytic
         # Whether solid o's shape changes in its body frame (a deforming mesh: solids/deforming_meshes.py
         # moves its vertices; export writes such a solid every frame). Prescribed motion and dynamics
@@ -170,23 +172,18 @@ class SolidSet:
         return self.rotation[o].transpose() @ (x - self.translation[o])
 
     @ti.func
-    def query_shape(self, o, kind, params, x):
+    def query_shape(self, o, kind, params, x, kinds: ti.template()):
         """An analytic shape (kind, packed params) given in solid o's body frame, posed and moving
-        with o, at world point x: a SurfacePoint (boundary methods represent solids with these)."""
-        phi, n_b, closest_b, H, K, sharp = shapes.shape_query(kind, params, self._body(o, x))
-        return self._world(o, phi, n_b, closest_b, H, K, sharp, -1, 0.0 * x, 0.0 * x)
-
-    @ti.func
-    def query_plane(self, o, params, x):
-        """query_shape of a plane (packed params) alone: a box tank's face, without the other kinds' code."""
-        phi, n_b, closest_b, H, K, sharp = shapes.plane_query(params, self._body(o, x))
+        with o, at world point x: a SurfacePoint (boundary methods represent solids with these).
+        ``kinds``: the kinds ``kind`` can be (shapes.shape_query: only theirs are compiled in)."""
+        phi, n_b, closest_b, H, K, sharp = shapes.shape_query(kind, params, self._body(o, x), kinds)
         return self._world(o, phi, n_b, closest_b, H, K, sharp, -1, 0.0 * x, 0.0 * x)
 
     @ti.func
     def query(self, o, x):
         """Solid o's own surface at world point x: a SurfacePoint."""
         x_b = self._body(o, x)
-        phi, n_b, closest_b, H, K, sharp = shapes.shape_query(self.kind[o], self.params[o], x_b)
+        phi, n_b, closest_b, H, K, sharp = shapes.shape_query(self.kind[o], self.params[o], x_b, self.kinds)
         tri = -1
         bary = 0.0 * x
         deformation = 0.0 * x
@@ -231,7 +228,7 @@ class SolidSet:
     def sampled(self, o, x):
         """Solid o at world point x as cheaply as its representation allows: a mesh from its grid alone
         (phi, normal trilinear; H = K = 0; the nearest node's feature), an analytic shape exactly (query)."""
-        surface = self.query_shape(o, self.kind[o], self.params[o], x)
+        surface = self.query_shape(o, self.kind[o], self.params[o], x, self.kinds)
         if ti.static(self.has_meshes):
             m = self.mesh_index[o]
             if m >= 0:
@@ -242,7 +239,7 @@ class SolidSet:
     def body_phi(self, o, x_b):
         """Signed distance of solid o at body-frame x_b: exact for analytic shapes, a mesh's trilinear grid
         sample (its far value beyond the band)."""
-        phi = shapes.shape_phi(self.kind[o], self.params[o], x_b)
+        phi = shapes.shape_phi(self.kind[o], self.params[o], x_b, self.kinds)
         if ti.static(self.has_meshes):
             m = self.mesh_index[o]
             if m >= 0:
