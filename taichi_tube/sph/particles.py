@@ -65,6 +65,7 @@ class FluidParticles:
 
         self._fields: dict[str, object] = {}   # every per-particle field, by name
         self._scratch: dict[tuple, object] = {}  # one reorder buffer per field signature
+        self._permuted: list[tuple] = []         # (field, its reorder buffer) in registration order
         for name in CORE_FIELDS:
             self.register(getattr(self, name), name)
 
@@ -89,6 +90,7 @@ class FluidParticles:
         key = self._signature(field)
         if key not in self._scratch:
             self._scratch[key] = self._like(field)
+        self._permuted.append((field, self._scratch[key]))
 
     @staticmethod
     def _signature(field) -> tuple:
@@ -160,12 +162,15 @@ class FluidParticles:
         entries, e.g. :meth:`NeighborGrid.sort_order` after a build on the current
         positions. Neighbour lists refer to the old indices: rebuild them afterwards.
         """
-        for field in self._fields.values():
-            self._permute(field, self._scratch[self._signature(field)], perm)
+        self._permute(perm, len(self._fields))
 
     @ti.kernel
-    def _permute(self, field: ti.template(), scratch: ti.template(), perm: ti.template()):
-        for k in range(self.n[None]):
-            scratch[k] = field[perm[k]]
-        for k in range(self.n[None]):
-            field[k] = scratch[k]
+    def _permute(self, perm: ti.template(), count: ti.template()):
+        """Every registered field in one kernel (one compile, not one per field; ``count``, the number
+        registered, makes a later registration compile a new instance). Each field goes through its
+        signature's scratch buffer: the kernel's loops run one after another, so fields can share it."""
+        for field, scratch in ti.static(self._permuted[:count]):
+            for k in range(self.n[None]):
+                scratch[k] = field[perm[k]]
+            for k in range(self.n[None]):
+                field[k] = scratch[k]
