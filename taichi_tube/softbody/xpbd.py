@@ -82,6 +82,10 @@ class SoftBodies:
         self.has_contact = solids is not None and solids.num_solids > 0
         self.has_damping = any(b.damping > 0 for b in self.bodies)
         own = [-1] * len(self.bodies) if own_solid is None else list(own_solid)
+        # contact queries a mesh solid only if some body has one other than its own (its surface mesh):
+        # else the mesh query is not compiled into the contact kernels
+        self.contact_meshes = self.has_contact and any(
+            o != own[b] for o in range(solids.num_solids) if solids.mesh_of[o] >= 0 for b in range(len(self.bodies)))
         count = lambda key: np.array([0] + [len(getattr(b, key)) for b in self.bodies])
         self.vertex_offset = np.cumsum(count("vertices"))
         self.tet_offset = np.cumsum(count("tets"))
@@ -266,7 +270,7 @@ class SoftBodies:
         if self.inv_mass[i] > 0.0:
             for o in range(self.solids.num_solids):
                 if o != self.own_solid[b]:
-                    q = self.solids.query(o, self.x[i])
+                    q = self.solids.query(o, self.x[i], self.contact_meshes)
                     if q.phi < 0.0 and q.normal.norm_sqr() > 0.0:     # (a mesh gives no normal beyond its band)
                         depth = -q.phi
                         x = self.x[i] + depth * q.normal

@@ -87,6 +87,8 @@ class RigidContacts:
         for a in sampled:
             for b in range(n):
                 active[a, b] = a != b and (self.is_dynamic[a] or self.is_dynamic[b])
+        # the mesh query is compiled into detection only if some active pair tests points against a mesh
+        self.query_meshes = bool(active[:, [o for o in range(n) if solids.mesh_of[o] >= 0]].any())
         real = runtime.real()
         size = max(self.num_samples, 1)
         self.sample_body = ti.Vector.field(3, real, size)
@@ -114,7 +116,7 @@ class RigidContacts:
             p = self.solids.rotation[a] @ self.sample_body[s] + self.solids.translation[a]
             for b in range(self.solids.num_solids):
                 if self.pair_active[a, b]:
-                    q = self.solids.query(b, p)
+                    q = self.solids.query(b, p, self.query_meshes)
                     if q.phi < 0.0 and q.normal.norm_sqr() > 0.0:   # (a mesh gives no normal beyond its band)
                         k = ti.atomic_add(self.hits[None], 1)
                         if k < self.capacity:

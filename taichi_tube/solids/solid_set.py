@@ -180,14 +180,16 @@ class SolidSet:
         return self._world(o, phi, n_b, closest_b, H, K, sharp, -1, 0.0 * x, 0.0 * x)
 
     @ti.func
-    def query(self, o, x):
-        """Solid o's own surface at world point x: a SurfacePoint."""
+    def query(self, o, x, meshes: ti.template() = True):
+        """Solid o's own surface at world point x: a SurfacePoint. ``meshes=False`` (a caller that never
+        queries a mesh solid) leaves the mesh query out of the kernel; a mesh solid then answers phi = 0
+        and no normal."""
         x_b = self._body(o, x)
         phi, n_b, closest_b, H, K, sharp = shapes.shape_query(self.kind[o], self.params[o], x_b, self.kinds)
         tri = -1
         bary = 0.0 * x
         deformation = 0.0 * x
-        if ti.static(self.has_meshes):
+        if ti.static(self.has_meshes and meshes):
             m = self.mesh_index[o]
             if m >= 0:
                 phi, n_b, closest_b, H, K, sharp, tri, bary = self.meshes.query(m, x_b)
