@@ -43,6 +43,9 @@ class TubeMapsBoundary(BoundaryMethod):
         self.any_own_surface = OWN_SURFACE in pieces.kind    # else only analytic pieces are compiled in
         # the analytic kinds among the pieces (a box tank's faces: planes): only theirs are compiled in
         self.piece_kinds = tuple(sorted(set(pieces.kind) - {OWN_SURFACE}))
+        # and the analytic kinds of the solids queried as their own surface (a box tank's box is not)
+        self.own_kinds = tuple(sorted({solids.shapes[o].kind for o, k in zip(pieces.solid, pieces.kind)
+                                       if k == OWN_SURFACE and solids.shapes[o] is not None}))
         count = max(self.num_pieces, 1)
         self.piece_solid = ti.field(ti.i32, count)
         self.piece_kind = ti.field(ti.i32, count)
@@ -83,7 +86,7 @@ class TubeMapsBoundary(BoundaryMethod):
         s = self.solids.query_shape(o, self.piece_kind[e], self.piece_params[e], x, self.piece_kinds)
         if ti.static(self.any_own_surface):
             if self.piece_kind[e] == OWN_SURFACE:
-                s = self.solids.query(o, x)
+                s = self.solids.query(o, x, True, self.own_kinds)
         return s
 
     @ti.func

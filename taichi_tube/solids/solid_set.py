@@ -167,6 +167,9 @@ class SolidSet:
         return self.Surface(phi=phi, normal=R @ n_b, closest=closest, H=H, K=K, sharp=sharp, tri=tri, bary=bary,
                             velocity=velocity)
 
+    def _kinds_or(self, kinds):
+        return self.kinds if kinds is None else kinds
+
     @ti.func
     def _body(self, o, x):
         return self.rotation[o].transpose() @ (x - self.translation[o])
@@ -180,12 +183,13 @@ class SolidSet:
         return self._world(o, phi, n_b, closest_b, H, K, sharp, -1, 0.0 * x, 0.0 * x)
 
     @ti.func
-    def query(self, o, x, meshes: ti.template() = True):
-        """Solid o's own surface at world point x: a SurfacePoint. ``meshes=False`` (a caller that never
-        queries a mesh solid) leaves the mesh query out of the kernel; a mesh solid then answers phi = 0
-        and no normal."""
+    def query(self, o, x, meshes: ti.template() = True, kinds: ti.template() = None):
+        """Solid o's own surface at world point x: a SurfacePoint. A caller that never queries a mesh solid
+        (``meshes=False``) or queries only analytic solids of some ``kinds`` (default: all of the scene's,
+        :attr:`kinds`) leaves the other code out of its kernel; a solid left out answers phi = 0, no normal."""
         x_b = self._body(o, x)
-        phi, n_b, closest_b, H, K, sharp = shapes.shape_query(self.kind[o], self.params[o], x_b, self.kinds)
+        phi, n_b, closest_b, H, K, sharp = shapes.shape_query(self.kind[o], self.params[o], x_b,
+                                                              ti.static(self._kinds_or(kinds)))
         tri = -1
         bary = 0.0 * x
         deformation = 0.0 * x
