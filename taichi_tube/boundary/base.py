@@ -136,15 +136,21 @@ class BoundaryMethod:
         if self.solids.num_solids == 0:
             return 0
         self.pushed_out[None] = 0
-        self._push_out(PUSH_OUT_DEPTH * self.p.particle_radius, self.inside_depth)
+        self._push_out(PUSH_OUT_DEPTH * self.p.particle_radius, self.inside_depth, 0)
         return int(self.pushed_out[None])
 
     @ti.kernel
-    def _push_out(self, depth: float, inside_depth: float):
+    def _push_out(self, depth: float, inside_depth: float, count_only: ti.i32):
+        """The push-out, or (``count_only``) :meth:`count_inside`'s count: one kernel, so the solids' query
+        (a mesh's closest-triangle search) is compiled once for both."""
         for i in range(self.p.n[None]):
+            inside = 0
             for o in range(self.solids.num_solids):
                 s = self.solids.query(o, self.p.x[i])
-                if s.phi < -inside_depth and s.normal.norm_sqr() > 0.0:   # a mesh: no normal beyond its band
+                if count_only:
+                    if s.phi < 0.0:
+                        inside = 1
+                elif s.phi < -inside_depth and s.normal.norm_sqr() > 0.0:   # a mesh: no normal beyond its band
                     self.p.x[i] += (depth - s.phi) * s.normal
                     into_wall = (self.p.v[i] - s.velocity).dot(s.normal)
                     if into_wall < 0.0:
@@ -152,6 +158,8 @@ class BoundaryMethod:
                     ti.atomic_add(self.pushed_out[None], 1)
                     ti.atomic_add(self.moves_by_solid[o], 1)
                     self.was_pushed[i] = ti.i8(1)
+            if inside:
+                ti.atomic_add(self.inside[None], 1)
 
     def reset_leak_counts(self) -> None:
         self.moves_by_solid.fill(0)
@@ -177,14 +185,5 @@ class BoundaryMethod:
         if self.solids.num_solids == 0:
             return 0
         self.inside[None] = 0
-        self._count_inside()
+        self._push_out(0.0, 0.0, 1)
         return int(self.inside[None])
-
-    @ti.kernel
-    def _count_inside(self):
-        for i in range(self.p.n[None]):
-            inside = 0
-            for o in range(self.solids.num_solids):
-                if self.solids.query(o, self.p.x[i]).phi < 0.0:
-                    inside = 1
-            ti.atomic_add(self.inside[None], inside)
