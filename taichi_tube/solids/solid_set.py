@@ -168,6 +168,7 @@ class SolidSet:
                             velocity=velocity)
 
     def _kinds_or(self, kinds):
+        """The analytic kinds a query compiles in: ``kinds``, or (None) every kind of the scene."""
         return self.kinds if kinds is None else kinds
 
     @ti.func
