@@ -61,6 +61,8 @@ class SolidSet:
                 mesh_index.append(-1)
                 shape_of.append(config.build_shape(support_radius))
         self.shapes = shape_of                    # analytic shapes (None for meshes), body frame
+        # the analytic kinds present: queries compile only their code (shapes.shape_query)
+        self.kinds = tuple(sorted({s.kind for s in shape_of if s is not None}))
         self.mesh_of = mesh_index                 # mesh of solid o in self.meshes, -1: analytic
         # Whether solid o's shape changes in its body frame (a deforming mesh: solids/deforming_meshes.py
         # moves its vertices; export writes such a solid every frame). Prescribed motion and dynamics
@@ -165,32 +167,34 @@ class SolidSet:
         return self.Surface(phi=phi, normal=R @ n_b, closest=closest, H=H, K=K, sharp=sharp, tri=tri, bary=bary,
                             velocity=velocity)
 
+    def _kinds_or(self, kinds):
+        """The analytic kinds a query compiles in: ``kinds``, or (None) every kind of the scene."""
+        return self.kinds if kinds is None else kinds
+
     @ti.func
     def _body(self, o, x):
         return self.rotation[o].transpose() @ (x - self.translation[o])
 
     @ti.func
-    def query_shape(self, o, kind, params, x):
+    def query_shape(self, o, kind, params, x, kinds: ti.template()):
         """An analytic shape (kind, packed params) given in solid o's body frame, posed and moving
-        with o, at world point x: a SurfacePoint (boundary methods represent solids with these)."""
-        phi, n_b, closest_b, H, K, sharp = shapes.shape_query(kind, params, self._body(o, x))
+        with o, at world point x: a SurfacePoint (boundary methods represent solids with these).
+        ``kinds``: the kinds ``kind`` can be (shapes.shape_query: only theirs are compiled in)."""
+        phi, n_b, closest_b, H, K, sharp = shapes.shape_query(kind, params, self._body(o, x), kinds)
         return self._world(o, phi, n_b, closest_b, H, K, sharp, -1, 0.0 * x, 0.0 * x)
 
     @ti.func
-    def query_plane(self, o, params, x):
-        """query_shape of a plane (packed params) alone: a box tank's face, without the other kinds' code."""
-        phi, n_b, closest_b, H, K, sharp = shapes.plane_query(params, self._body(o, x))
-        return self._world(o, phi, n_b, closest_b, H, K, sharp, -1, 0.0 * x, 0.0 * x)
-
-    @ti.func
-    def query(self, o, x):
-        """Solid o's own surface at world point x: a SurfacePoint."""
+    def query(self, o, x, meshes: ti.template() = True, kinds: ti.template() = None):
+        """Solid o's own surface at world point x: a SurfacePoint. A caller that never queries a mesh solid
+        (``meshes=False``) or queries only analytic solids of some ``kinds`` (default: all of the scene's,
+        :attr:`kinds`) leaves the other code out of its kernel; a solid left out answers phi = 0, no normal."""
         x_b = self._body(o, x)
-        phi, n_b, closest_b, H, K, sharp = shapes.shape_query(self.kind[o], self.params[o], x_b)
+        phi, n_b, closest_b, H, K, sharp = shapes.shape_query(self.kind[o], self.params[o], x_b,
+                                                              ti.static(self._kinds_or(kinds)))
         tri = -1
         bary = 0.0 * x
         deformation = 0.0 * x
-        if ti.static(self.has_meshes):
+        if ti.static(self.has_meshes and meshes):
             m = self.mesh_index[o]
             if m >= 0:
                 phi, n_b, closest_b, H, K, sharp, tri, bary = self.meshes.query(m, x_b)
@@ -231,7 +235,7 @@ class SolidSet:
     def sampled(self, o, x):
         """Solid o at world point x as cheaply as its representation allows: a mesh from its grid alone
         (phi, normal trilinear; H = K = 0; the nearest node's feature), an analytic shape exactly (query)."""
-        surface = self.query_shape(o, self.kind[o], self.params[o], x)
+        surface = self.query_shape(o, self.kind[o], self.params[o], x, self.kinds)
         if ti.static(self.has_meshes):
             m = self.mesh_index[o]
             if m >= 0:
@@ -242,7 +246,7 @@ class SolidSet:
     def body_phi(self, o, x_b):
         """Signed distance of solid o at body-frame x_b: exact for analytic shapes, a mesh's trilinear grid
         sample (its far value beyond the band)."""
-        phi = shapes.shape_phi(self.kind[o], self.params[o], x_b)
+        phi = shapes.shape_phi(self.kind[o], self.params[o], x_b, self.kinds)
         if ti.static(self.has_meshes):
             m = self.mesh_index[o]
             if m >= 0:
