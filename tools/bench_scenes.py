@@ -111,7 +111,10 @@ def our_solids(scene: BenchScene) -> list[dict]:
 
 def our_scene_dict(scene: BenchScene, steps: int = 100) -> dict:
     """Our scene (config/schema.py Scene) as a dict; end_time covers ``steps`` steps of the largest dt."""
-    step = ({"initial": min(0.001, scene.dt), "min": 1e-5, "max": scene.dt, "cfl": CFL, "adaptive": True}
+    # cfl_wall 1: SPlisHSPlasH's CFL step alone (no wall-normal limit), so both take the same step sequence and
+    # ms per step compares like with like (our default 0.12 takes more, easier steps near walls).
+    step = ({"initial": min(0.001, scene.dt), "min": 1e-5, "max": scene.dt, "cfl": CFL, "cfl_wall": 1.0,
+             "adaptive": True}
             if scene.adaptive else {"initial": scene.dt, "min": scene.dt, "max": scene.dt, "adaptive": False})
     return {
         "name": scene.name,
