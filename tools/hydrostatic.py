@@ -4,7 +4,10 @@ and the density of particles at rest next to one, two or three walls (faces, edg
     python tools/hydrostatic.py configs/hydrostatic_sphere.yaml [--set key=value ...] [--every 0.25]
 
 Every --every seconds it prints the maximum and mean density error (rho/rho0 - 1 over all particles),
-the deepest particle inside any solid (negative: inside), the speeds, and particles pushed out. At the
+the deepest particle inside any solid (negative: inside), the speeds, particles pushed out, and how far the
+fluid's centre of mass has sunk along gravity since t = 0 (sink, micrometres: a column still sinking
+after its settling steps turns that potential energy into the residual motion; the stress columns
+configs/stress/column_*.yaml sink 50-100 um in the 2 s after 300 settling steps). At the
 end: particles classified by how many solid entries (a box tank's faces count separately) lie within
 0.6 h, with the mean and max density error of each class over the last half of the run. The solver
 holds its *computed* density near rho0 everywhere, so the boundary model's own error is measured
@@ -43,7 +46,10 @@ def main(argv=None):
     n0 = sim.particles.num_active
     print(f"{scene.name}: {n0} particles, h = {h:g} m, {len(entries)} solid entries, "
           f"{scene.simulation.relax_steps} settling steps before t = 0")
-    print(f"{'t (s)':>7}{'max err %':>11}{'mean err %':>12}{'min phi/h':>11}{'max |v|':>9}{'mean |v|':>10}{'pushed':>8}")
+    print(f"{'t (s)':>7}{'max err %':>11}{'mean err %':>12}{'min phi/h':>11}{'max |v|':>9}{'mean |v|':>10}{'pushed':>8}"
+          f"{'sink um':>9}")
+    down = np.asarray(scene.simulation.gravity, dtype=float) / np.linalg.norm(scene.simulation.gravity)
+    depth0 = float((sim.particles.to_numpy(["x"])["x"] @ down).mean())
     next_report, worst, deepest = 0.0, 0.0, np.inf
     by_class = {k: [] for k in CLASSES}
     while sim.time < scene.simulation.end_time - 1e-12:
@@ -59,7 +65,8 @@ def main(argv=None):
         if sim.time >= next_report - 1e-12:
             speed = np.linalg.norm(d["v"], axis=1)
             print(f"{sim.time:7.2f}{100 * err.max():11.3f}{100 * err.mean():12.3f}{phi.min() / h:11.3f}"
-                  f"{speed.max():9.3f}{speed.mean():10.4f}{sim.counters['pushed_out']:8d}")
+                  f"{speed.max():9.3f}{speed.mean():10.4f}{sim.counters['pushed_out']:8d}"
+                  f"{1e6 * ((d['x'] @ down).mean() - depth0):9.1f}")
             next_report += args.every
     print(f"\nover {sim.time:.2f} s: max density error {100 * worst:.3f} %, deepest particle phi = {deepest / h:+.3f} h, "
           f"{sim.counters['pushed_out']} pushed out, particles {sim.particles.num_active} of {n0}")
