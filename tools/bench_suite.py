@@ -113,7 +113,7 @@ def _run_steps(sim, steps, error_steps=()):
         if k in error_steps:
             e = reached_error(sim)
             errors.append((float(e.mean()), float(e.max())))
-            near.append(int(sim.parts.boundary.near_boundary[None]) / max(sim.particles.num_active, 1))
+            near.append(sim.parts.boundary.count_near() / max(sim.particles.num_active, 1))
     return {"ms_per_step": 1e3 * wall / steps, "phases": {k: 1e3 * v / steps for k, v in sim.timings.items()},
             "iterations": sim.counters["pressure_iterations"] / steps,
             "iterations_v": sim.counters["divergence_iterations"] / steps, "mean_dt_ms": 1e3 * simulated / steps,
